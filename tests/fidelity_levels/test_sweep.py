@@ -1,0 +1,224 @@
+"""Tests for `fidelity_levels.sweep`: sample design, the chunked resumable store, local-pool and Dask sweeps.
+
+The plant here is a cheap analytic stand-in (unit tests of the sweep machinery only); the real FE sweeps run in
+`softarm calibrate` and in the slow end-to-end test of `tests/validation/test_calibration.py`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from fidelity_levels.sweep import (
+    SampleDesign,
+    SerialExecutor,
+    design_samples,
+    make_executor,
+    run_sweep,
+)
+from softarm_fem.spec import default_arm
+
+
+@dataclasses.dataclass(frozen=True)
+class AnalyticSettings:
+    """Settings of the analytic stand-in plant."""
+
+    compliance: float = 0.05  # [m/kg] tip sag per kg of payload
+    fail_above: float = 0.38  # [kg] samples with a payload above this and chamber 1 above 190 kPa "fail"
+
+
+class AnalyticPlant:
+    """A smooth analytic map (pressures, payload) -> tip, with forced failures, standing in for the FE model."""
+
+    def __init__(self, spec, settings: AnalyticSettings) -> None:
+        self.settings = settings
+        rng = np.random.default_rng(7)
+        self.a = rng.normal(size=(6, 3)) * 0.02  # [m] per 100 kPa
+        self.builds = 1
+
+    def solve_batch(self, pressures: np.ndarray, payload: np.ndarray) -> SimpleNamespace:
+        x = pressures / 1e5
+        tip = np.tanh(x) @ self.a + np.array([0.0, 0.0, -0.3])
+        tip[:, 2] -= self.settings.compliance * payload * (1.0 + 0.1 * x[:, 0])
+        failed = (payload > self.settings.fail_above) & (pressures[:, 0] > 190e3)
+        tip[failed] = 1e9  # a diverged iterate: the sweep must not keep it
+        return SimpleNamespace(
+            tip=tip,
+            converged=~failed,
+            iterations=np.where(failed, 25, 3),
+            residual=np.where(failed, 1e-2, 1e-10),
+        )
+
+
+def analytic_factory(spec, settings):
+    return AnalyticPlant(spec, settings)
+
+
+SPEC = default_arm()
+SETTINGS = AnalyticSettings()
+DESIGN = SampleDesign(n_sobol=600, n_per_anchor=5, seed=3)
+
+
+def _inputs(design: SampleDesign = DESIGN):
+    lower, upper = SPEC.pressure_bounds
+    anchors = np.stack([lower + f * (upper - lower) for f in (0.1, 0.5, 0.9)])
+    return design_samples(SPEC, design, anchors)
+
+
+def _sweep(root, executor=None, **kw):
+    p, m = _inputs()
+    return run_sweep(
+        root,
+        SPEC,
+        p,
+        m,
+        settings=SETTINGS,
+        plant_factory=analytic_factory,
+        design=DESIGN,
+        executor=executor if executor is not None else SerialExecutor(),
+        chunk_size=64,
+        progress=False,
+        **kw,
+    )
+
+
+def _assert_same(a, b):
+    np.testing.assert_array_equal(a.pressures, b.pressures)
+    np.testing.assert_array_equal(a.payload, b.payload)
+    np.testing.assert_array_equal(a.converged, b.converged)
+    np.testing.assert_array_equal(a.tip, b.tip)  # NaN == NaN here
+    np.testing.assert_array_equal(a.iterations, b.iterations)
+
+
+def test_design_is_bounded_seeded_and_complete():
+    p, m = _inputs()
+    lower, upper = SPEC.pressure_bounds
+    assert p.shape == (600 + 15, 6) and m.shape == (615,)
+    assert np.all(p >= lower) and np.all(p <= upper)
+    assert m.min() >= 0.0 and m.max() <= 0.4
+    # space-filling: every chamber's range and the payload range are covered to within a few percent
+    assert np.all(p[:600].min(0) < lower + 0.02 * (upper - lower))
+    assert np.all(p[:600].max(0) > upper - 0.02 * (upper - lower))
+    assert m[:600].max() > 0.39
+    p2, m2 = _inputs()
+    np.testing.assert_array_equal(p, p2)
+    np.testing.assert_array_equal(m, m2)
+    p3, _ = design_samples(SPEC, dataclasses.replace(DESIGN, seed=4))
+    assert not np.allclose(p3, p[:600])
+    # anchor samples stay near their anchor (5 % spread of a 200 kPa range)
+    anchor = lower + 0.5 * (upper - lower)
+    assert np.abs(p[605:610] - anchor).max() < 0.05 * 200e3 * 5
+
+
+def test_payload_levels_cross_every_pressure_set():
+    design = SampleDesign(n_sobol=8, payload_levels=(0.0, 0.1, 0.3), n_per_anchor=0)
+    p, m = design_samples(SPEC, design)
+    assert p.shape == (24, 6)
+    np.testing.assert_array_equal(m[:3], [0.0, 0.1, 0.3])
+    np.testing.assert_array_equal(p[0], p[2])
+    assert not np.array_equal(p[0], p[3])
+
+
+def test_failed_samples_are_recorded_not_dropped(tmp_path):
+    result, stats = _sweep(tmp_path / "ds")
+    p, m = _inputs()
+    expected_failed = (m > SETTINGS.fail_above) & (p[:, 0] > 190e3)
+    assert expected_failed.sum() > 0, "the design must exercise the failure path"
+    assert result.n_samples == len(m)
+    np.testing.assert_array_equal(~result.converged, expected_failed)
+    assert np.all(np.isnan(result.tip[expected_failed]))
+    assert np.all(np.isfinite(result.tip[~expected_failed]))
+    assert np.all(result.residual[expected_failed] == 1e-2)
+    assert stats.solved_samples == len(m)
+
+
+def test_interrupted_sweep_resumes_to_the_uninterrupted_result(tmp_path):
+    reference, _ = _sweep(tmp_path / "ref")
+    root = tmp_path / "interrupted"
+    seen: list[int] = []
+
+    def interrupt(k: int) -> None:
+        seen.append(k)
+        if len(seen) == 3:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        _sweep(root, on_chunk=interrupt)
+    on_disk = sorted((root / "chunks").glob("chunk_*.npz"))
+    assert len(on_disk) == 3
+    assert not list((root / "chunks").glob(".*.tmp"))
+    resumed, stats = _sweep(root)
+    n_chunks = resumed.manifest["n_chunks"]
+    assert stats.solved_chunks == n_chunks - 3
+    _assert_same(resumed, reference)
+    assert resumed.manifest_hash == reference.manifest_hash
+
+
+def test_finished_dataset_is_never_rewritten(tmp_path):
+    root = tmp_path / "ds"
+    first, _ = _sweep(root)
+    stamps = {f: f.stat().st_mtime_ns for f in (root / "chunks").iterdir()}
+    again, stats = _sweep(root)
+    assert stats.solved_chunks == 0
+    assert {f: f.stat().st_mtime_ns for f in (root / "chunks").iterdir()} == stamps
+    _assert_same(first, again)
+
+
+def test_mismatched_manifest_is_refused(tmp_path):
+    root = tmp_path / "ds"
+    _sweep(root)
+    p, m = _inputs()
+    other_arm = dataclasses.replace(SPEC, tip_mass=0.01)
+    with pytest.raises(ValueError, match="spec_hash"):
+        run_sweep(
+            root,
+            other_arm,
+            p,
+            m,
+            settings=SETTINGS,
+            plant_factory=analytic_factory,
+            design=DESIGN,
+            executor=SerialExecutor(),
+            chunk_size=64,
+            progress=False,
+        )
+    with pytest.raises(ValueError, match="fe_settings.compliance"):
+        run_sweep(
+            root,
+            SPEC,
+            p,
+            m,
+            settings=AnalyticSettings(compliance=0.1),
+            plant_factory=analytic_factory,
+            design=DESIGN,
+            executor=SerialExecutor(),
+            chunk_size=64,
+            progress=False,
+        )
+    manifest = json.loads((root / "manifest.json").read_text())
+    assert manifest["spec_hash"] == SPEC.spec_hash and manifest["seed"] == 3
+    assert set(manifest["versions"]) >= {"python", "numpy", "scipy", "exudyn"}
+
+
+def test_local_process_pool_equals_serial(tmp_path):
+    serial, _ = _sweep(tmp_path / "serial")
+    with make_executor(workers=2) as pool:
+        pooled, stats = _sweep(tmp_path / "pool", executor=pool)
+    _assert_same(pooled, serial)
+    assert stats.worker_seconds > 0
+
+
+def test_dask_local_cluster_equals_serial(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    serial, _ = _sweep(tmp_path / "serial")
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None
+    ) as cluster:
+        # through the scheduler address, exactly as `softarm calibrate --scheduler tcp://...` does
+        with make_executor(scheduler=cluster.scheduler_address) as ex:
+            dasked, _ = _sweep(tmp_path / "dask", executor=ex)
+    _assert_same(dasked, serial)
