@@ -1,0 +1,674 @@
+"""A generic Exudyn beam chain: a clamped rod along a given stress-free reference curve, and its solvers.
+
+The chain is the building block of the FE ground truth and of the verification benchmarks. It places
+`N + 1` nodes on a reference curve (positions and frames), joins consecutive nodes by beam elements, clamps
+node 0, and carries distributed gravity, point forces and moments, and point masses. Two formulations:
+
+- ``"ge_beam"`` (default): `ObjectBeamGeometricallyExact` on `NodeRigidBodyEP` nodes (SE(3) interpolation,
+  shear, extension, torsion, objective). The element axis is the node frame's local x; a curved reference is
+  stress-free, so the actuated arc of a module is simply where the nodes are placed.
+- ``"ancf_cable"``: `ObjectANCFCable` on `NodePointSlope1` nodes with `strainIsRelativeToReference = 1`
+  (no torsion, no shear; the reference curvature is subtracted as a vector, so the element is not objective
+  and is only exact for a rod that stays in one plane, see DESIGN.md and `validation.verification`).
+
+Solvers: a static solve with load stepping and adaptive refinement (`solve_static`), a warm re-solve after the
+reference has been moved in place (`set_reference`), an implicit dynamic run (`run_dynamic`, generalized-alpha)
+and the eigenfrequencies at the current state (`eigenfrequencies`). A static solve that does not converge raises
+`SolverNotConvergedError` with the residual reached; it never returns its last iterate.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Literal
+
+import exudyn as exu
+import numpy as np
+from exudyn import itemInterface as ei
+
+Formulation = Literal["ge_beam", "ancf_cable"]
+FORMULATIONS: tuple[str, ...] = ("ge_beam", "ancf_cable")
+
+
+class SolverNotConvergedError(RuntimeError):
+    """A static or dynamic solve did not converge; carries the residual it reached.
+
+    Attributes:
+        residual: the Newton residual (Exudyn's error measure) of the last attempt [-]; NaN if it diverged.
+        iterations: Newton iterations spent over all attempts [-].
+        attempts: how many load-stepping attempts were made [-].
+    """
+
+    def __init__(self, message: str, residual: float, iterations: int = 0, attempts: int = 0) -> None:
+        super().__init__(
+            f"{message} (residual reached {residual:.3e}, {iterations} Newton iterations, {attempts} attempts)"
+        )
+        self.residual = float(residual)
+        self.iterations = int(iterations)
+        self.attempts = int(attempts)
+
+
+@dataclass(frozen=True)
+class BeamSection:
+    """Sectional properties of one beam element (isotropic in bending)."""
+
+    EA: float  # [N] axial stiffness
+    GA: float  # [N] shear stiffness (k G A), GE beam only
+    EI: float  # [N m^2] bending stiffness about both transverse axes
+    GJ: float  # [N m^2] torsional stiffness, GE beam only
+    mass_per_length: float  # [kg/m] rho A
+    rotary_inertia_per_length: float = 0.0  # [kg m] rho I about a transverse axis (polar: twice), GE beam dynamics
+    damping_time: float = 0.0  # [s] Kelvin-Voigt time constant tau: sectional damping matrix D = tau C
+
+    def validate(self) -> None:
+        for name in ("EA", "GA", "EI", "GJ"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"section {name} = {value} must be a positive finite stiffness (N or N m^2)")
+        for name in ("mass_per_length", "rotary_inertia_per_length", "damping_time"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"section {name} = {value} must be finite and >= 0 (kg/m, kg m or s)")
+
+
+@dataclass(frozen=True)
+class StaticSolverSettings:
+    """Newton and load-stepping settings of `BeamChain.solve_static`."""
+
+    relative_tolerance: float = 1e-9  # [-] Newton relative tolerance (DESIGN.md: 1e-10 fails large models)
+    absolute_tolerance: float = 1e-12  # [-] Newton absolute tolerance on the residual
+    max_iterations: int = 25  # [-] Newton iterations per load step
+    load_steps: int = 10  # [-] load steps of a cold solve (from the stress-free reference)
+    max_refinements: int = 3  # [-] times a failed cold solve is retried with 4x as many load steps
+    adaptive_step: bool = True  # let Exudyn shrink a load step that fails (within one attempt)
+    numerical_jacobian: bool = True  # DESIGN.md: the GE beam's analytic Jacobian stalls Newton for stiff EA
+    warm_start: bool = True  # re-solve from the previous displacement with one load step before going cold
+
+
+@dataclass
+class StaticResult:
+    """A converged static solution of a beam chain.
+
+    Attributes:
+        positions: node positions, shape (N+1, 3) [m].
+        rotations: node frames (columns: local x, y, z), shape (N+1, 3, 3) [-]; local x is the tangent for the
+            GE beam; for the ANCF cable the reference frame is carried along by the minimal rotation of its tangent.
+        iterations: Newton iterations of all attempts [-].
+        residual: Newton residual of the accepted attempt [-].
+        time_s: wall time of the solve [s].
+        warm: whether the accepted attempt was a warm (one-step) re-solve.
+        load_steps: load steps of the accepted attempt [-].
+    """
+
+    positions: np.ndarray
+    rotations: np.ndarray
+    iterations: int
+    residual: float
+    time_s: float
+    warm: bool
+    load_steps: int
+
+    @property
+    def tip(self) -> np.ndarray:
+        """Position of the last node, shape (3,) [m]."""
+        return self.positions[-1]
+
+
+@dataclass
+class DynamicResult:
+    """Trajectory of an implicit dynamic run.
+
+    Attributes:
+        time: sample times, shape (T,) [s].
+        positions: positions of the recorded nodes, shape (T, K, 3) [m].
+    """
+
+    time: np.ndarray
+    positions: np.ndarray
+
+
+def euler_parameters(rotation: np.ndarray) -> np.ndarray:
+    """Unit quaternion (e0, e1, e2, e3) of a rotation matrix, shape (3, 3) -> (4,), e0 >= 0."""
+    r = np.asarray(rotation, dtype=float)
+    # Shepperd's method: pivot on the largest of the four squared components for accuracy
+    tr = np.trace(r)
+    comps = np.array([tr, r[0, 0], r[1, 1], r[2, 2]])
+    k = int(np.argmax(comps))
+    if k == 0:
+        e0 = 0.5 * math.sqrt(1.0 + tr)
+        e = [e0, (r[2, 1] - r[1, 2]) / (4 * e0), (r[0, 2] - r[2, 0]) / (4 * e0), (r[1, 0] - r[0, 1]) / (4 * e0)]
+    elif k == 1:
+        e1 = 0.5 * math.sqrt(1.0 + 2 * r[0, 0] - tr)
+        e = [(r[2, 1] - r[1, 2]) / (4 * e1), e1, (r[0, 1] + r[1, 0]) / (4 * e1), (r[0, 2] + r[2, 0]) / (4 * e1)]
+    elif k == 2:
+        e2 = 0.5 * math.sqrt(1.0 + 2 * r[1, 1] - tr)
+        e = [(r[0, 2] - r[2, 0]) / (4 * e2), (r[0, 1] + r[1, 0]) / (4 * e2), e2, (r[1, 2] + r[2, 1]) / (4 * e2)]
+    else:
+        e3 = 0.5 * math.sqrt(1.0 + 2 * r[2, 2] - tr)
+        e = [(r[1, 0] - r[0, 1]) / (4 * e3), (r[0, 2] + r[2, 0]) / (4 * e3), (r[1, 2] + r[2, 1]) / (4 * e3), e3]
+    q = np.array(e)
+    q /= np.linalg.norm(q)
+    return q if q[0] >= 0 else -q
+
+
+def rotation_from_euler_parameters(ep: np.ndarray) -> np.ndarray:
+    """Rotation matrices of (not necessarily normalised) quaternions, shape (..., 4) -> (..., 3, 3)."""
+    q = np.asarray(ep, dtype=float)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    e0, e1, e2, e3 = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    r = np.empty(q.shape[:-1] + (3, 3))
+    r[..., 0, 0] = 1 - 2 * (e2**2 + e3**2)
+    r[..., 0, 1] = 2 * (e1 * e2 - e0 * e3)
+    r[..., 0, 2] = 2 * (e1 * e3 + e0 * e2)
+    r[..., 1, 0] = 2 * (e1 * e2 + e0 * e3)
+    r[..., 1, 1] = 1 - 2 * (e1**2 + e3**2)
+    r[..., 1, 2] = 2 * (e2 * e3 - e0 * e1)
+    r[..., 2, 0] = 2 * (e1 * e3 - e0 * e2)
+    r[..., 2, 1] = 2 * (e2 * e3 + e0 * e1)
+    r[..., 2, 2] = 1 - 2 * (e1**2 + e2**2)
+    return r
+
+
+def arc_lengths(positions: np.ndarray, rotations: np.ndarray) -> np.ndarray:
+    """Element lengths of a reference curve, exact for circular arcs between consecutive nodes.
+
+    Args:
+        positions: node positions, shape (N+1, 3) [m].
+        rotations: node frames with the tangent as local x, shape (N+1, 3, 3).
+
+    Returns:
+        Arc lengths, shape (N,) [m]: chord * (theta/2) / sin(theta/2), theta the angle between the tangents.
+    """
+    chord = np.linalg.norm(np.diff(positions, axis=0), axis=1)
+    t = rotations[:, :, 0]
+    cos_t = np.clip(np.einsum("ij,ij->i", t[:-1], t[1:]), -1.0, 1.0)
+    half = 0.5 * np.arccos(cos_t)
+    factor = np.where(half > 1e-8, half / np.where(half > 1e-8, np.sin(half), 1.0), 1.0 + half**2 / 6.0)
+    return chord * factor
+
+
+def _minimal_rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Rotation matrices taking unit vectors a to b by the shortest rotation, shapes (K,3),(K,3) -> (K,3,3)."""
+    v = np.cross(a, b)
+    c = np.einsum("ij,ij->i", a, b)
+    vx = np.zeros((len(a), 3, 3))
+    vx[:, 0, 1], vx[:, 0, 2], vx[:, 1, 2] = -v[:, 2], v[:, 1], -v[:, 0]
+    vx[:, 1, 0], vx[:, 2, 0], vx[:, 2, 1] = v[:, 2], -v[:, 1], v[:, 0]
+    scale = 1.0 / np.maximum(1.0 + c, 1e-12)
+    return np.eye(3)[None] + vx + np.einsum("kij,kjl->kil", vx, vx) * scale[:, None, None]
+
+
+class BeamChain:
+    """A clamped chain of beam elements along a stress-free reference curve, built in Exudyn.
+
+    Node 0 is clamped at its reference pose. Loads and masses are added before the first solve (the system is
+    assembled lazily); afterwards only load vectors and the reference curve may change.
+
+    Args:
+        positions: reference node positions, shape (N+1, 3) [m], N >= 1 elements.
+        rotations: reference node frames, shape (N+1, 3, 3); column 0 (local x) is the curve tangent.
+        sections: one `BeamSection` for all elements or one per element (length N).
+        formulation: "ge_beam" (default) or "ancf_cable".
+        gravity: gravitational acceleration acting on the distributed mass and point masses, shape (3,) [m/s^2].
+        lengths: element lengths, shape (N,) [m]; default `arc_lengths(positions, rotations)`.
+        settings: static solver settings.
+    """
+
+    def __init__(
+        self,
+        positions: np.ndarray,
+        rotations: np.ndarray,
+        sections: BeamSection | Sequence[BeamSection],
+        formulation: Formulation = "ge_beam",
+        gravity: Sequence[float] = (0.0, 0.0, 0.0),
+        lengths: np.ndarray | None = None,
+        settings: StaticSolverSettings | None = None,
+    ) -> None:
+        if formulation not in FORMULATIONS:
+            raise ValueError(f"formulation {formulation!r} is not one of {FORMULATIONS}")
+        positions = np.asarray(positions, dtype=float)
+        rotations = np.asarray(rotations, dtype=float)
+        if positions.ndim != 2 or positions.shape[1] != 3 or positions.shape[0] < 2:
+            raise ValueError(f"positions must have shape (N+1, 3) with N >= 1, got {positions.shape}")
+        if rotations.shape != (positions.shape[0], 3, 3):
+            raise ValueError(f"rotations must have shape {(positions.shape[0], 3, 3)}, got {rotations.shape}")
+        n_el = positions.shape[0] - 1
+        if isinstance(sections, BeamSection):
+            sections = [sections] * n_el
+        sections = list(sections)
+        if len(sections) != n_el:
+            raise ValueError(f"need one section per element ({n_el}), got {len(sections)}")
+        for s in sections:
+            s.validate()
+        gravity = np.asarray(gravity, dtype=float)
+        if gravity.shape != (3,) or not np.all(np.isfinite(gravity)):
+            raise ValueError(f"gravity must be a finite vector of shape (3,) [m/s^2], got {gravity}")
+        self.formulation: Formulation = formulation
+        self.sections = sections
+        self.gravity = gravity
+        self.settings = settings or StaticSolverSettings()
+        self.n_elements = n_el
+        self._ref_pos = positions.copy()
+        self._ref_rot = rotations.copy()
+        self._lengths = arc_lengths(positions, rotations) if lengths is None else np.asarray(lengths, dtype=float)
+        self._ref_coords = self._reference_coordinates(positions, rotations)
+
+        self._sc = exu.SystemContainer()
+        self.mbs = self._sc.AddSystem()
+        self._nodes: list = []
+        self._elements: list = []
+        self._loads: list = []  # (load index, kind "force"/"torque")
+        self._masses: list[tuple[int, float]] = []
+        self._assembled = False
+        self._last_good_ode2: np.ndarray | None = None
+        self._last_good_ae: np.ndarray | None = None
+        self._build()
+
+    # ----------------------------------------------------------------------------------------------- building
+    def _reference_coordinates(self, pos: np.ndarray, rot: np.ndarray) -> np.ndarray:
+        """Node reference coordinates, shape (N+1, 7) (GE: position, Euler parameters) or (N+1, 6) (ANCF)."""
+        if self.formulation == "ge_beam":
+            return np.concatenate([pos, np.array([euler_parameters(r) for r in rot])], axis=1)
+        # ANCF: unit slope along the tangent, consistent with element lengths equal to the arc length
+        return np.concatenate([pos, rot[:, :, 0]], axis=1)
+
+    def _build(self) -> None:
+        mbs = self.mbs
+        for i in range(self.n_elements + 1):
+            ref = [float(v) for v in self._ref_coords[i]]
+            if self.formulation == "ge_beam":
+                self._nodes.append(mbs.AddNode(ei.NodeRigidBodyEP(referenceCoordinates=ref)))
+            else:
+                self._nodes.append(mbs.AddNode(ei.NodePointSlope1(referenceCoordinates=ref)))
+        for k, sec in enumerate(self.sections):
+            nodes = [self._nodes[k], self._nodes[k + 1]]
+            if self.formulation == "ge_beam":
+                bs = exu.BeamSection()
+                stiffness = np.diag([sec.EA, sec.GA, sec.GA, sec.GJ, sec.EI, sec.EI])
+                bs.stiffnessMatrix = stiffness
+                bs.dampingMatrix = sec.damping_time * stiffness
+                bs.massPerLength = sec.mass_per_length
+                j = sec.rotary_inertia_per_length
+                bs.inertia = np.diag([2.0 * j, j, j])
+                obj = mbs.AddObject(
+                    ei.ObjectBeamGeometricallyExact(nodeNumbers=nodes, length=float(self._lengths[k]), sectionData=bs)
+                )
+            else:
+                obj = mbs.AddObject(
+                    ei.ObjectANCFCable(
+                        nodeNumbers=nodes,
+                        length=float(self._lengths[k]),
+                        massPerLength=sec.mass_per_length,
+                        bendingStiffness=sec.EI,
+                        axialStiffness=sec.EA,
+                        bendingDamping=sec.damping_time * sec.EI,
+                        axialDamping=sec.damping_time * sec.EA,
+                        strainIsRelativeToReference=1.0,
+                    )
+                )
+            self._elements.append(obj)
+            if np.any(self.gravity != 0.0) and sec.mass_per_length > 0:
+                marker = mbs.AddMarker(ei.MarkerBodyMass(bodyNumber=obj))
+                mbs.AddLoad(ei.LoadMassProportional(markerNumber=marker, loadVector=list(self.gravity)))
+        self._clamp()
+
+    def _clamp(self) -> None:
+        mbs = self.mbs
+        ground = mbs.AddNode(ei.NodePointGround())
+        ground_marker = mbs.AddMarker(ei.MarkerNodeCoordinate(nodeNumber=ground, coordinate=0))
+        if self.formulation == "ge_beam":
+            # fix the position and the three Euler parameters other than the largest (its value then follows
+            # from the node's unit-norm constraint); fixing all four over-constrains the node
+            ep = euler_parameters(self._ref_rot[0])
+            largest = int(np.argmax(np.abs(ep)))
+            coords = [0, 1, 2] + [3 + k for k in range(4) if k != largest]
+        else:
+            coords = list(range(6))
+        for c in coords:
+            marker = mbs.AddMarker(ei.MarkerNodeCoordinate(nodeNumber=self._nodes[0], coordinate=c))
+            mbs.AddObject(ei.CoordinateConstraint(markerNumbers=[ground_marker, marker]))
+
+    def _check_node(self, node: int) -> int:
+        if not (-self.n_elements - 1 <= node <= self.n_elements):
+            raise ValueError(f"node index {node} is outside [0, {self.n_elements}]")
+        return node % (self.n_elements + 1)
+
+    def _require_unassembled(self) -> None:
+        if self._assembled:
+            raise RuntimeError("loads and masses must be added before the first solve")
+
+    def add_force(self, node: int, force: Sequence[float]) -> int:
+        """Add a point force at a node, in the world frame [N]; returns a handle for `set_load`."""
+        self._require_unassembled()
+        node = self._check_node(node)
+        marker = self.mbs.AddMarker(ei.MarkerNodePosition(nodeNumber=self._nodes[node]))
+        load = self.mbs.AddLoad(ei.LoadForceVector(markerNumber=marker, loadVector=[float(f) for f in force]))
+        self._loads.append(load)
+        return len(self._loads) - 1
+
+    def add_moment(self, node: int, moment: Sequence[float], local: bool = False) -> int:
+        """Add a point moment at a node [N m], world frame (or the node frame if `local`); GE beam only."""
+        self._require_unassembled()
+        if self.formulation != "ge_beam":
+            raise ValueError("point moments need rotational nodes: formulation 'ge_beam' only")
+        node = self._check_node(node)
+        marker = self.mbs.AddMarker(ei.MarkerNodeRigid(nodeNumber=self._nodes[node]))
+        load = self.mbs.AddLoad(
+            ei.LoadTorqueVector(markerNumber=marker, loadVector=[float(m) for m in moment], bodyFixed=local)
+        )
+        self._loads.append(load)
+        return len(self._loads) - 1
+
+    def set_load(self, handle: int, vector: Sequence[float]) -> None:
+        """Change the vector of a force or moment added earlier (world frame unless added as local) [N or N m]."""
+        self.mbs.SetLoadParameter(self._loads[handle], "loadVector", [float(v) for v in vector])
+
+    def add_point_mass(self, node: int, mass: float) -> None:
+        """Attach a point mass [kg] at a node: inertia in dynamics and weight `mass * gravity` in all solves.
+
+        GE beam: a rigid body (point mass with a negligible rotary inertia) sharing the node; ANCF cable: a mass
+        point on the node's position coordinates.
+        """
+        self._require_unassembled()
+        node = self._check_node(node)
+        if not (math.isfinite(mass) and mass >= 0):
+            raise ValueError(f"point mass {mass} kg must be finite and >= 0")
+        if mass == 0:
+            return
+        mbs = self.mbs
+        if self.formulation == "ge_beam":
+            # a tiny isotropic inertia keeps the rotational mass block regular; physically a point mass
+            j = mass * 1e-6
+            body = mbs.AddObject(
+                ei.ObjectRigidBody(
+                    physicsMass=mass,
+                    physicsInertia=[j, j, j, 0.0, 0.0, 0.0],
+                    nodeNumber=self._nodes[node],
+                )
+            )
+        else:
+            body = mbs.AddObject(ei.ObjectMassPoint(physicsMass=mass, nodeNumber=self._nodes[node]))
+        if np.any(self.gravity != 0.0):
+            marker = mbs.AddMarker(ei.MarkerBodyMass(bodyNumber=body))
+            mbs.AddLoad(ei.LoadMassProportional(markerNumber=marker, loadVector=list(self.gravity)))
+        self._masses.append((node, mass))
+
+    # ------------------------------------------------------------------------------------------- state access
+    def _assemble(self) -> None:
+        if self._assembled:
+            return
+        self.mbs.Assemble()
+        self._coord_index = np.array([self.mbs.GetNodeODE2Index(n) for n in self._nodes], dtype=int)
+        self._assembled = True
+
+    def _simulation_settings(self, load_steps: int, adaptive: bool) -> exu.SimulationSettings:
+        s = self.settings
+        ss = exu.SimulationSettings()
+        ss.solution.file.write = False
+        ss.linearSolver.solverType = exu.LinearSolverType.EigenSparse
+        ss.staticSolver.verboseMode = 0
+        ss.staticSolver.newton.relativeTolerance = s.relative_tolerance
+        ss.staticSolver.newton.absoluteTolerance = s.absolute_tolerance
+        ss.staticSolver.newton.maxIterations = s.max_iterations
+        ss.staticSolver.newton.numericalDifferentiation.forODE2 = s.numerical_jacobian
+        ss.staticSolver.numberOfLoadSteps = int(load_steps)
+        ss.staticSolver.adaptiveStep = bool(adaptive)
+        ss.displayComputationTime = False
+        ss.displayStatistics = False
+        return ss
+
+    def node_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """Current node positions (N+1, 3) [m] and frames (N+1, 3, 3) of the last converged state."""
+        self._assemble()
+        q = np.asarray(self.mbs.systemData.GetODE2Coordinates(configuration=exu.ConfigurationType.Current))
+        per = 7 if self.formulation == "ge_beam" else 6
+        idx = self._coord_index[:, None] + np.arange(per)[None, :]
+        total = self._ref_coords + q[idx]
+        pos = total[:, :3]
+        if self.formulation == "ge_beam":
+            rot = rotation_from_euler_parameters(total[:, 3:7])
+        else:
+            slope = total[:, 3:6]
+            tangent = slope / np.linalg.norm(slope, axis=1, keepdims=True)
+            ref_t = self._ref_rot[:, :, 0]
+            rot = np.einsum("kij,kjl->kil", _minimal_rotation(ref_t, tangent), self._ref_rot)
+        return pos, rot
+
+    def set_reference(
+        self,
+        positions: np.ndarray,
+        rotations: np.ndarray,
+        lengths: np.ndarray | None = None,
+        keep_configuration: bool = False,
+    ) -> None:
+        """Move the stress-free reference curve in place (no rebuild, no re-assembly).
+
+        Args:
+            positions: new reference node positions, shape (N+1, 3) [m]; node 0 must keep its clamp pose.
+            rotations: new reference frames, shape (N+1, 3, 3).
+            lengths: new element lengths, shape (N,) [m]; default `arc_lengths`.
+            keep_configuration: if False (statics), keep the displacement relative to the reference, which
+                is the better warm start when the load barely changes; if True (dynamics), adjust the
+                displacement so that the physical configuration stays where it is (the rod then moves
+                towards its new stress-free shape).
+        """
+        positions = np.asarray(positions, dtype=float)
+        rotations = np.asarray(rotations, dtype=float)
+        if positions.shape != self._ref_pos.shape or rotations.shape != self._ref_rot.shape:
+            raise ValueError(f"new reference must have shapes {self._ref_pos.shape} and {self._ref_rot.shape}")
+        if not np.allclose(positions[0], self._ref_pos[0], atol=1e-12) or not np.allclose(
+            rotations[0], self._ref_rot[0], atol=1e-10
+        ):
+            raise ValueError("the clamped node 0 must keep its reference pose")
+        self._assemble()
+        old = self._ref_coords
+        lengths = arc_lengths(positions, rotations) if lengths is None else np.asarray(lengths, dtype=float)
+        new = self._reference_coordinates(positions, rotations)
+        if self.formulation == "ge_beam":
+            # keep the quaternion sign continuous, otherwise ref + displacement jumps to the antipode
+            flip = np.einsum("ij,ij->i", old[:, 3:], new[:, 3:]) < 0
+            new[flip, 3:] *= -1.0
+        self._ref_pos = positions.copy()
+        self._ref_rot = rotations.copy()
+        self._lengths = lengths
+        self._ref_coords = new
+        for i, n in enumerate(self._nodes):
+            self.mbs.SetNodeParameter(n, "referenceCoordinates", [float(v) for v in new[i]])
+        for k, e in enumerate(self._elements):
+            self.mbs.SetObjectParameter(e, "length", float(lengths[k]))
+        if keep_configuration:
+            for cfg in (exu.ConfigurationType.Current, exu.ConfigurationType.Initial):
+                q = np.array(self.mbs.systemData.GetODE2Coordinates(configuration=cfg))
+                per = new.shape[1]
+                idx = self._coord_index[:, None] + np.arange(per)[None, :]
+                q[idx] += old - new
+                self.mbs.systemData.SetODE2Coordinates(q.tolist(), configuration=cfg)
+
+    # ------------------------------------------------------------------------------------------------ statics
+    def _attempt(self, load_steps: int, adaptive: bool, q0: np.ndarray, ae0: np.ndarray) -> tuple[bool, int, float]:
+        sd = self.mbs.systemData
+        sd.SetODE2Coordinates(q0.tolist(), configuration=exu.ConfigurationType.Initial)
+        if ae0.size:
+            sd.SetAECoordinates(ae0.tolist(), configuration=exu.ConfigurationType.Initial)
+        solver = exu.MainSolverStatic()
+        ss = self._simulation_settings(load_steps, adaptive)
+        try:
+            ok = bool(solver.SolveSystem(self.mbs, ss))
+        except (exu.SolverError, exu.ExudynError, RuntimeError, ValueError):  # singular Jacobian, diverged
+            ok = False
+        iterations = int(solver.it.newtonStepsCount)
+        residual = float(solver.conv.residual)
+        if ok:
+            q = np.asarray(sd.GetODE2Coordinates(configuration=exu.ConfigurationType.Current))
+            if not np.all(np.isfinite(q)) or not math.isfinite(residual):
+                ok = False
+        return ok, iterations, residual
+
+    def solve_static(self, warm: bool | None = None) -> StaticResult:
+        """Solve the static equilibrium under the current loads and reference curve.
+
+        A warm attempt (one load step from the previous displacement) is tried first when a previous solution
+        exists; then cold attempts from the stress-free reference with `load_steps`, 4x more on each failure,
+        up to `max_refinements` times.
+
+        Args:
+            warm: override `settings.warm_start`.
+
+        Returns:
+            The converged `StaticResult`.
+
+        Raises:
+            SolverNotConvergedError: no attempt converged; the state is reset to the last converged one.
+        """
+        self._assemble()
+        s = self.settings
+        warm = s.warm_start if warm is None else warm
+        t0 = time.perf_counter()
+        sd = self.mbs.systemData
+        n2 = len(sd.GetODE2Coordinates(configuration=exu.ConfigurationType.Current))
+        nae = len(sd.GetAECoordinates(configuration=exu.ConfigurationType.Current))
+        attempts: list[tuple[int, bool, np.ndarray, np.ndarray]] = []
+        if warm and self._last_good_ode2 is not None:
+            attempts.append((1, False, self._last_good_ode2, self._last_good_ae))
+        steps = max(int(s.load_steps), 1)
+        for _ in range(int(s.max_refinements) + 1):
+            attempts.append((steps, s.adaptive_step, np.zeros(n2), np.zeros(nae)))
+            steps *= 4
+        total_it = 0
+        residual = float("nan")
+        for k, (steps_k, adaptive, q0, ae0) in enumerate(attempts):
+            ok, it, residual = self._attempt(steps_k, adaptive, q0, ae0)
+            total_it += it
+            if ok:
+                self._last_good_ode2 = np.asarray(sd.GetODE2Coordinates(configuration=exu.ConfigurationType.Current))
+                self._last_good_ae = np.asarray(sd.GetAECoordinates(configuration=exu.ConfigurationType.Current))
+                pos, rot = self.node_state()
+                return StaticResult(
+                    positions=pos,
+                    rotations=rot,
+                    iterations=total_it,
+                    residual=residual,
+                    time_s=time.perf_counter() - t0,
+                    warm=bool(k == 0 and len(attempts) > s.max_refinements + 1),
+                    load_steps=steps_k,
+                )
+        # restore the last converged state so that a later warm start does not start from garbage
+        if self._last_good_ode2 is not None:
+            sd.SetODE2Coordinates(self._last_good_ode2.tolist(), configuration=exu.ConfigurationType.Current)
+        raise SolverNotConvergedError(
+            "static beam solve did not converge", residual=residual, iterations=total_it, attempts=len(attempts)
+        )
+
+    # ----------------------------------------------------------------------------------------------- dynamics
+    def run_dynamic(
+        self,
+        duration: float,
+        step_size: float,
+        record_nodes: Sequence[int] = (-1,),
+        spectral_radius: float = 0.8,
+        from_rest: bool = False,
+    ) -> DynamicResult:
+        """Integrate in time with Exudyn's implicit generalized-alpha solver, continuing from the current state.
+
+        Args:
+            duration: simulated time [s].
+            step_size: constant time step [s].
+            record_nodes: node indices whose positions are recorded every step.
+            spectral_radius: generalized-alpha high-frequency spectral radius [-] (numerical damping).
+            from_rest: start with zero velocities instead of the current ones.
+
+        Returns:
+            `DynamicResult` with times (T,) starting at 0 and positions (T, K, 3) [m].
+
+        Raises:
+            SolverNotConvergedError: the implicit integrator's Newton failed.
+        """
+        if not (duration > 0 and step_size > 0 and math.isfinite(duration) and math.isfinite(step_size)):
+            raise ValueError(f"duration {duration} s and step size {step_size} s must be positive and finite")
+        self._assemble()
+        sd = self.mbs.systemData
+        state = sd.GetSystemState(configuration=exu.ConfigurationType.Current)
+        if from_rest:
+            state[1] = np.zeros_like(np.asarray(state[1]))
+        sd.SetSystemState(systemStateList=state, configuration=exu.ConfigurationType.Initial)
+        nodes = [self._check_node(n) for n in record_nodes]
+        ss = self._simulation_settings(1, False)
+        n_steps = max(int(round(duration / step_size)), 1)
+        ss.timeIntegration.numberOfSteps = n_steps
+        ss.timeIntegration.endTime = n_steps * step_size
+        ss.timeIntegration.verboseMode = 0
+        ss.timeIntegration.newton.relativeTolerance = max(self.settings.relative_tolerance, 1e-8)
+        ss.timeIntegration.newton.absoluteTolerance = self.settings.absolute_tolerance
+        ss.timeIntegration.newton.numericalDifferentiation.forODE2 = self.settings.numerical_jacobian
+        ss.timeIntegration.generalizedAlpha.spectralRadius = spectral_radius
+        ss.timeIntegration.generalizedAlpha.computeInitialAccelerations = True
+        ss.timeIntegration.adaptiveStep = True
+        samples: list[np.ndarray] = []
+        times: list[float] = []
+
+        def record(mbs: exu.MainSystem, t: float) -> bool:
+            pos, _ = self.node_state()
+            samples.append(pos[nodes])
+            times.append(t)
+            return True
+
+        record(self.mbs, 0.0)
+        solver = exu.MainSolverImplicitSecondOrder()
+
+        # record after each accepted step through the solver's step loop
+        def post_step(mbs: exu.MainSystem, t: float) -> bool:
+            return record(mbs, t)
+
+        self.mbs.SetPostStepUserFunction(post_step)
+        try:
+            ok = bool(solver.SolveSystem(self.mbs, ss))
+        except (exu.SolverError, exu.ExudynError, RuntimeError, ValueError):
+            ok = False
+        finally:
+            self.mbs.SetPostStepUserFunction(0)
+        if not ok:
+            raise SolverNotConvergedError(
+                "dynamic beam run did not converge",
+                residual=float(solver.conv.residual),
+                iterations=int(solver.it.newtonStepsCount),
+                attempts=1,
+            )
+        return DynamicResult(time=np.asarray(times), positions=np.asarray(samples))
+
+    # -------------------------------------------------------------------------------------------- eigenvalues
+    def eigenfrequencies(self, count: int = 3) -> np.ndarray:
+        """Undamped eigenfrequencies [Hz] of the chain linearised at its current state, lowest first, shape (count,).
+
+        Uses Exudyn's `ComputeODE2Eigenvalues` with the constraints (clamp, Euler-parameter norms) projected out.
+        """
+        self._assemble()
+        sd = self.mbs.systemData
+        state = sd.GetSystemState(configuration=exu.ConfigurationType.Current)
+        sd.SetSystemState(systemStateList=state, configuration=exu.ConfigurationType.Initial)
+        ss = self._simulation_settings(1, False)
+        values, _ = exu.solver.ComputeODE2Eigenvalues(self.mbs, ss, useSparseSolver=False, convert2Frequencies=False)
+        values = np.sort(np.abs(np.asarray(values, dtype=float)))
+        # the SVD projection leaves numerically zero values for the constrained directions on some systems
+        scale = max(values.max(), 1.0)
+        values = values[values > 1e-10 * scale]
+        if len(values) < count:
+            raise RuntimeError(f"only {len(values)} eigenvalues available, {count} requested")
+        return np.sqrt(values[:count]) / (2.0 * math.pi)
+
+
+__all__ = [
+    "BeamChain",
+    "BeamSection",
+    "DynamicResult",
+    "FORMULATIONS",
+    "Formulation",
+    "SolverNotConvergedError",
+    "StaticResult",
+    "StaticSolverSettings",
+    "arc_lengths",
+    "euler_parameters",
+    "rotation_from_euler_parameters",
+]
