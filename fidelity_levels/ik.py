@@ -1,0 +1,215 @@
+"""Bounded inverse kinematics for any differentiable (torch) tip model: projected Levenberg-Marquardt.
+
+Unknowns are the six pressures scaled to the unit box, x = (p - lower) / (upper - lower). Each iteration solves
+
+    (J_f^T J_f + (w + mu) I) dx = -(J_f^T r + w x)
+
+on the free variables (those not pinned at a bound by a gradient that pushes outward), projects x + dx onto the box
+and keeps the step only if the cost 1/2 |r|^2 + 1/2 w |x|^2 fell (else mu grows, per target). The redundancy
+(six pressures, three tip coordinates) is resolved towards low pressures: w starts at `regularisation` and decays
+geometrically to zero, so early steps prefer the lowest-pressure way to the target and the final steps solve the
+pure least-squares problem, whose tip residual is then exact (the regularisation leaves no bias).
+
+Projected LM from one start stalls at bound-constrained local minima for a few percent of strongly curled poses, so
+each target starts from the pressures of the nearest tip in a table of scrambled-Sobol pressure sets (built once per
+solver, at zero payload), and the few that stall are retried from low uniform pressures and the next-nearest table
+entries; among the retries that reach the target the one with the lowest pressures (|x|^2) is kept.
+
+A target is reported as reached (`success`) only if its residual is below `tolerance`; otherwise the pressures of the
+closest tip found are returned with success=False, never a silent wrong answer.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+_MAX_DAMPING = 1e2  # [m^2] LM damping at which a row counts as stalled (steps ~1e-4 of the Gauss-Newton step)
+
+TipFunction = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
+
+
+@dataclass(frozen=True)
+class IKSettings:
+    """Settings of the bounded inverse kinematics."""
+
+    max_iterations: int = 50  # [-] LM iterations per start (converged and stalled targets stop early)
+    tolerance: float = 1e-6  # [m] tip residual below which a target counts as reached (1 micron)
+    regularisation: float = 1e-5  # [m^2] initial weight w of |x|^2 (pull towards low pressures), decays to 0
+    regularisation_decay: float = 0.3  # [-] factor on w per iteration; w is set to 0 below 1e-14 m^2
+    initial_damping: float = 1e-3  # [m^2] initial LM damping mu
+    starts: tuple[float, ...] = (0.05, 0.5)  # [-] uniform retry starts in the unit box (fraction of range)
+    table_size: int = 4096  # [-] Sobol pressure sets in the nearest-neighbour start table (0: no table)
+    table_starts: int = 5  # [-] nearest table entries used as starts per target (first one, then retries)
+    table_seed: int = 0  # [-] seed of the scrambled Sobol table (fixed: the IK is deterministic)
+
+
+@dataclass(frozen=True)
+class IKResult:
+    """Result of a batched inverse kinematics solve (numpy arrays or torch tensors).
+
+    Attributes:
+        pressures: (B, 6) [Pa] within the bounds.
+        tip: (B, 3) [m] tip that these pressures reach on the model the IK was solved on.
+        residual: (B,) [m] |tip - target|.
+        success: (B,) bool, residual < tolerance.
+    """
+
+    pressures: np.ndarray | torch.Tensor
+    tip: np.ndarray | torch.Tensor
+    residual: np.ndarray | torch.Tensor
+    success: np.ndarray | torch.Tensor
+
+    def numpy(self) -> IKResult:
+        """A copy with numpy arrays."""
+
+        def conv(v: np.ndarray | torch.Tensor) -> np.ndarray:
+            return v.detach().cpu().numpy() if isinstance(v, torch.Tensor) else np.asarray(v)
+
+        return IKResult(*(conv(v) for v in (self.pressures, self.tip, self.residual, self.success)))
+
+
+def _jacobian(tip_fn: TipFunction, p: torch.Tensor, payload: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Tip (N, 3) and its Jacobian (N, 3, 6) with respect to p (N, 6): three reverse passes (samples independent)."""
+    with torch.enable_grad():
+        p = p.detach().requires_grad_(True)
+        tip = tip_fn(p, payload)
+        rows = [torch.autograd.grad(tip[:, i].sum(), p, retain_graph=i < 2)[0] for i in range(3)]
+    return tip.detach(), torch.stack(rows, 1)
+
+
+class StartTable:
+    """Nearest-neighbour initial guesses: tips of a fixed scrambled-Sobol set of pressures (unit-box coordinates)."""
+
+    def __init__(self, tip_fn: TipFunction, lower: torch.Tensor, upper: torch.Tensor, settings: IKSettings) -> None:
+        from scipy.stats import qmc
+
+        x = qmc.Sobol(d=6, scramble=True, seed=settings.table_seed).random(settings.table_size)
+        self.x = torch.as_tensor(x, dtype=lower.dtype, device=lower.device)
+        with torch.no_grad():
+            zero = torch.zeros(settings.table_size, dtype=lower.dtype, device=lower.device)
+            self.tips = tip_fn(lower + self.x * (upper - lower), zero)
+
+    def nearest(self, targets: torch.Tensor, k: int) -> list[torch.Tensor]:
+        """The unit-box coordinates of the k nearest table tips of each target: k tensors of shape (B, 6)."""
+        tips = self.tips.to(device=targets.device, dtype=targets.dtype)
+        idx = torch.cdist(targets, tips).topk(k, dim=1, largest=False).indices
+        x = self.x.to(device=targets.device, dtype=targets.dtype)
+        return [x[idx[:, j]] for j in range(k)]
+
+
+def _refine(
+    tip_fn: TipFunction,
+    x: torch.Tensor,
+    tgt: torch.Tensor,
+    m: torch.Tensor,
+    lo: torch.Tensor,
+    span: torch.Tensor,
+    settings: IKSettings,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Projected LM from unit-box starts x (N, 6) towards targets tgt (N, 3); returns (x, tip) after refinement.
+
+    Rows that have converged (regularisation gone and residual < tolerance / 10) or stalled (damping at its ceiling:
+    no step lowers the cost) are frozen and dropped from the working set, so stragglers cost only themselves.
+    """
+    n = x.shape[0]
+    dtype, device = x.dtype, x.device
+    eye = torch.eye(6, dtype=dtype, device=device)
+    fixed = span <= 0  # a chamber whose bounds coincide is not an unknown
+    x = x.clone()
+    with torch.no_grad():
+        tip = tip_fn(lo + x * span, m)
+    active = torch.arange(n, device=device)
+    mu = torch.full((n,), settings.initial_damping, dtype=dtype, device=device)
+    w = settings.regularisation
+    for _ in range(settings.max_iterations):
+        xa, ta, ma, mua = x[active], tgt[active], m[active], mu[active]
+        tip_a, jac_p = _jacobian(tip_fn, lo + xa * span, ma)
+        r = tip_a - ta
+        jac = jac_p * span  # d tip / d x
+        grad = torch.einsum("nij,ni->nj", jac, r) + w * xa
+        free = ~(((xa <= 0.0) & (grad > 0.0)) | ((xa >= 1.0) & (grad < 0.0)) | fixed)
+        jf = jac * free[:, None, :]
+        h = jf.transpose(1, 2) @ jf + (w + mua)[:, None, None] * eye
+        h = torch.where(free[:, :, None] & free[:, None, :], h, eye)
+        dx = torch.linalg.solve(h, -(grad * free)[..., None])[..., 0]
+        x_new = (xa + dx).clamp(0.0, 1.0)
+        with torch.no_grad():
+            tip_new = tip_fn(lo + x_new * span, ma)
+        cost = 0.5 * (r * r).sum(1) + 0.5 * w * (xa * xa).sum(1)
+        cost_new = 0.5 * ((tip_new - ta) ** 2).sum(1) + 0.5 * w * (x_new * x_new).sum(1)
+        better = cost_new < cost
+        x[active] = torch.where(better[:, None], x_new, xa)
+        tip[active] = torch.where(better[:, None], tip_new, tip_a)
+        mu[active] = torch.where(better, mua / 3.0, mua * 4.0).clamp(1e-12, _MAX_DAMPING)
+        w = w * settings.regularisation_decay if w > 1e-14 else 0.0
+        if w == 0.0:
+            done = ((tip[active] - ta).norm(dim=1) < 0.1 * settings.tolerance) | (mu[active] >= _MAX_DAMPING)
+            active = active[~done]
+            if active.numel() == 0:
+                break
+    return x, tip
+
+
+def solve_ik(
+    tip_fn: TipFunction,
+    targets: torch.Tensor,
+    payload: torch.Tensor,
+    lower: torch.Tensor,
+    upper: torch.Tensor,
+    settings: IKSettings = IKSettings(),
+    initial: torch.Tensor | None = None,
+    table: StartTable | None = None,
+) -> IKResult:
+    """Bounded IK for a batch of targets.
+
+    Stage 1 refines one start per target (the warm start `initial` if given, else the nearest table entry, else the
+    low uniform start). Stage 2 retries only the targets that stage 1 did not reach, from the low uniform starts and
+    the next-nearest table entries, and keeps the best candidate per target.
+
+    Args:
+        tip_fn: differentiable map (pressures (N, 6) [Pa], payload (N,) [kg]) -> tips (N, 3) [m].
+        targets: (B, 3) [m].
+        payload: (B,) [kg].
+        lower, upper: (6,) pressure bounds [Pa].
+        settings: iteration and tolerance settings.
+        initial: optional (B, 6) [Pa] warm start.
+        table: nearest-neighbour start table (build it once with `StartTable` and reuse it).
+
+    Returns:
+        `IKResult` of tensors on the targets' device and dtype.
+    """
+    dtype, device = targets.dtype, targets.device
+    n_targets = targets.shape[0]
+    span = (upper - lower).to(dtype=dtype, device=device)
+    lo = lower.to(dtype=dtype, device=device)
+    m = payload.to(dtype=dtype, device=device)
+    n_near = settings.table_starts if table is not None else 0
+    near = table.nearest(targets, n_near) if n_near > 0 else []
+    uniform = [torch.full((n_targets, 6), f, dtype=dtype, device=device) for f in settings.starts]
+    if initial is not None:
+        first = ((initial.to(dtype=dtype, device=device) - lo) / span.clamp(min=1e-300)).clamp(0.0, 1.0)
+    else:
+        first = near.pop(0) if near else uniform.pop(0)
+    x, tip = _refine(tip_fn, first, targets, m, lo, span, settings)
+    residual = (tip - targets).norm(dim=1)
+    failed = torch.nonzero(residual >= settings.tolerance).flatten()
+    retries = uniform + near
+    if failed.numel() > 0 and retries:
+        k = len(retries)
+        xs = torch.cat([r[failed] for r in retries], 0)
+        tg, mm = targets[failed].repeat(k, 1), m[failed].repeat(k)
+        x2, tip2 = _refine(tip_fn, xs, tg, mm, lo, span, settings)
+        res2 = (tip2 - tg).norm(dim=1).view(k, -1)
+        # reached candidates ranked by pressure level, the others after them by residual
+        score = torch.where(res2 < settings.tolerance, (x2 * x2).sum(1).view(k, -1), 1e6 + res2)
+        best = score.argmin(0)
+        pick = best * failed.numel() + torch.arange(failed.numel(), device=device)
+        improve = res2.gather(0, best[None])[0] < residual[failed]
+        rows = failed[improve]
+        x[rows], tip[rows] = x2[pick[improve]], tip2[pick[improve]]
+        residual = (tip - targets).norm(dim=1)
+    return IKResult(pressures=lo + x * span, tip=tip, residual=residual, success=residual < settings.tolerance)

@@ -1,0 +1,193 @@
+"""Piecewise-constant-curvature (PCC) geometry (paper §2.2, second and third mappings).
+
+Per module, the three chamber lengths fix an arc: length s, bending direction theta (the direction, in the module's
+xy-plane, towards which the tip moves: away from the longest chamber) and curvature kappa. A chamber at angle
+alpha_i and radius b has length l_i = s (1 - kappa b cos(alpha_i - theta)), which is linear in the *bend state*
+(s, a, c) = (s, s kappa cos theta, s kappa sin theta):
+
+    l_i = s - b (a cos alpha_i + c sin alpha_i)
+
+so any three non-degenerate chamber angles are inverted exactly by one 3x3 solve (for 0/120/240 deg this is Webster
+& Jones 2010, eq. 3-5). The arc's pose is written in (s, a, c) through sinc(u) and (1 - cos u)/u^2 with u = s kappa,
+which are smooth at u = 0: the straight arm needs no special case, and autograd gradients stay finite there.
+
+Frames: the arm's local frame has z along the rest axis from the base; the world pose is the mounting pose times the
+local one. The chain is base section -> arc 1 -> cap -> connector -> base -> arc 2 -> cap -> tip.
+Every function takes numpy arrays or torch tensors and returns the same kind.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import _backend as B
+from ._backend import Array
+from .chamber import chamber_lengths
+from .spec import CHAMBERS_PER_SEGMENT, ArmSpec
+
+PARTS = ("base_1", "arc_1", "cap_1", "connector", "base_2", "arc_2", "cap_2")
+"""Names of the backbone pieces, in order from the mounting to the tip."""
+
+_SERIES_U2 = 1e-4  # below u^2 = 1e-4 the 3-term sinc series is exact to ~2e-16 (next term u^6/5040)
+
+
+def length_matrix(spec: ArmSpec, segment: int) -> np.ndarray:
+    """M (3, 3) with l = M @ (s, a, c) for module `segment`."""
+    seg = spec.segments[segment]
+    b = seg.chamber_offset
+    return np.array([[1.0, -b * np.cos(al), -b * np.sin(al)] for al in seg.chamber_angles])
+
+
+def bend_state(lengths: Array, spec: ArmSpec, segment: int) -> tuple[Array, Array, Array]:
+    """(s, a, c) of module `segment` from its chamber lengths (B, 3) [m]; each (B,). s [m], a and c [-]."""
+    minv_t = B.asarray_like(np.linalg.inv(length_matrix(spec, segment)).T, lengths)
+    sac = lengths @ minv_t
+    return sac[..., 0], sac[..., 1], sac[..., 2]
+
+
+def arc_parameters(lengths: Array, spec: ArmSpec, segment: int) -> tuple[Array, Array, Array]:
+    """Arc length s [m], bending direction theta [rad] and curvature kappa [1/m] from chamber lengths (B, 3).
+
+    theta is measured in the module's xy-plane from its +x axis: the direction towards which the tip moves.
+    For a straight module theta is 0 by convention (atan2(0, 0)); use `bend_state` where gradients matter.
+    """
+    xp = B.namespace(lengths)
+    s, a, c = bend_state(lengths, spec, segment)
+    return s, B.atan2(c, a), xp.sqrt(a * a + c * c) / s
+
+
+def _sinc_of_u2(u2: Array) -> Array:
+    """sin(u)/u as a function of u^2, smooth (and with finite gradients) at u = 0."""
+    xp = B.namespace(u2)
+    small = u2 < _SERIES_U2
+    u = xp.sqrt(xp.where(small, xp.ones_like(u2), u2))
+    return xp.where(small, 1.0 - u2 / 6.0 + u2 * u2 / 120.0, xp.sin(u) / u)
+
+
+def arc_pose(s: Array, a: Array, c: Array) -> tuple[Array, Array]:
+    """Pose of an arc's end in its start frame: position (B, 3) [m] and rotation (B, 3, 3).
+
+    The arc bends about the axis (-sin theta, cos theta, 0) by the angle u = s kappa; with a = u cos theta and
+    c = u sin theta, R = I + sinc(u) K + g(u) K^2 (Rodrigues, K = [(-c, a, 0)]x, g(u) = (1 - cos u)/u^2 =
+    sinc(u/2)^2 / 2) and the end position is s (g a, g c, sinc(u)).
+    """
+    xp = B.namespace(s)
+    u2 = a * a + c * c
+    sinc = _sinc_of_u2(u2)
+    g = 0.5 * _sinc_of_u2(0.25 * u2) ** 2
+    pos = xp.stack([s * g * a, s * g * c, s * sinc], -1)
+    rot = xp.stack(
+        [
+            xp.stack([1.0 - g * a * a, -g * a * c, sinc * a], -1),
+            xp.stack([-g * a * c, 1.0 - g * c * c, sinc * c], -1),
+            xp.stack([-sinc * a, -sinc * c, 1.0 - g * u2], -1),
+        ],
+        -2,
+    )
+    return pos, rot
+
+
+@dataclass(frozen=True)
+class Backbone:
+    """Points along the arm centreline, world frame.
+
+    Attributes:
+        positions: (B, N, 3) [m].
+        rotations: (B, N, 3, 3) section frames (column 3 is the backbone tangent).
+        rest_arclength: (N,) [m] material coordinate of each point in the unactuated arm.
+        part: (N,) index into `PARTS` of the piece each point ends (point 0, the base, is labelled base_1).
+        fraction: (N,) [-] fraction of its piece at which each point sits (1.0 at the piece's end).
+    """
+
+    positions: Array
+    rotations: Array
+    rest_arclength: np.ndarray
+    part: np.ndarray
+    fraction: np.ndarray
+
+
+def _pieces(lengths: Array, spec: ArmSpec) -> list[tuple[str, float, tuple[Array, Array, Array] | None]]:
+    """The chain's pieces: (name, rest length [m], bend state or None for a straight rigid/passive piece)."""
+    pieces: list[tuple[str, float, tuple[Array, Array, Array] | None]] = []
+    for j, seg in enumerate(spec.segments):
+        sac = bend_state(lengths[..., CHAMBERS_PER_SEGMENT * j : CHAMBERS_PER_SEGMENT * (j + 1)], spec, j)
+        pieces += [(f"base_{j + 1}", seg.base_length, None), (f"arc_{j + 1}", seg.active_length, sac)]
+        pieces.append((f"cap_{j + 1}", seg.cap_length, None))
+        if j == 0:
+            pieces.append(("connector", spec.connector.length, None))
+    return pieces
+
+
+def backbone(pressures: Array, spec: ArmSpec, points_per_arc: int = 8, points_per_passive: int = 1) -> Backbone:
+    """Backbone of the PCC arm for gauge pressures (B, 6) [Pa].
+
+    Args:
+        pressures: (B, 6) [Pa], numpy or torch.
+        spec: the arm.
+        points_per_arc: points placed uniformly (in arc length) along each active arc, its end included.
+        points_per_passive: points along each passive section and along the connector, its end included.
+    """
+    if points_per_arc < 1 or points_per_passive < 1:
+        raise ValueError(
+            f"points_per_arc ({points_per_arc}) and points_per_passive ({points_per_passive}) must be >= 1"
+        )
+    xp = B.namespace(pressures)
+    lengths = chamber_lengths(pressures, spec)
+    batch = lengths.shape[:-1]
+    rot0 = B.asarray_like(spec.mounting.rotation, lengths)
+    pos = B.asarray_like(spec.mounting.base_position, lengths) + B.zeros_like(lengths[..., :3])
+    rot = B.eye_like(3, batch, lengths) @ rot0
+    positions, rotations = [pos], [rot]
+    rest_s, parts, fracs = [0.0], [0], [0.0]
+    s_at = 0.0
+    for k, (_name, rest_len, sac) in enumerate(_pieces(lengths, spec)):
+        n = points_per_arc if sac is not None else points_per_passive
+        if rest_len == 0.0:
+            continue
+        start_pos, start_rot = pos, rot
+        for i in range(1, n + 1):
+            t = i / n
+            if sac is None:
+                d_pos, d_rot = B.zeros_like(pos) + B.asarray_like([0.0, 0.0, t * rest_len], pos), None
+            else:
+                s, a, c = sac
+                d_pos, d_rot = arc_pose(t * s, t * a, t * c)
+            pos = start_pos + (start_rot @ d_pos[..., None])[..., 0]
+            rot = start_rot if d_rot is None else start_rot @ d_rot
+            positions.append(pos)
+            rotations.append(rot)
+            rest_s.append(s_at + t * rest_len)
+            parts.append(k)
+            fracs.append(t)
+        s_at += rest_len
+    return Backbone(
+        positions=xp.stack(positions, -2),
+        rotations=xp.stack(rotations, -3),
+        rest_arclength=np.asarray(rest_s),
+        part=np.asarray(parts),
+        fraction=np.asarray(fracs),
+    )
+
+
+def tip_pose(pressures: Array, spec: ArmSpec) -> tuple[Array, Array]:
+    """Tip position (B, 3) [m] and tip frame (B, 3, 3) in the world frame, for gauge pressures (B, 6) [Pa]."""
+    lengths = chamber_lengths(pressures, spec)
+    pos = B.zeros_like(lengths[..., :3])
+    rot = B.eye_like(3, pos.shape[:-1], pos)
+    for _name, rest_len, sac in _pieces(lengths, spec):
+        if sac is None:  # straight piece along the current axis
+            pos = pos + rest_len * rot[..., :, 2]
+        else:
+            d_pos, d_rot = arc_pose(*sac)
+            pos = pos + (rot @ d_pos[..., None])[..., 0]
+            rot = rot @ d_rot
+    rot0 = B.asarray_like(spec.mounting.rotation, pos)
+    base = B.asarray_like(spec.mounting.base_position, pos)
+    return base + pos @ rot0.T, rot0 @ rot
+
+
+def tip_position(pressures: Array, spec: ArmSpec) -> Array:
+    """PCC tip position (B, 3) [m] in the world frame for gauge pressures (B, 6) [Pa]."""
+    return tip_pose(pressures, spec)[0]
