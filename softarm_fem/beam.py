@@ -79,13 +79,16 @@ class StaticSolverSettings:
     """Newton and load-stepping settings of `BeamChain.solve_static`."""
 
     relative_tolerance: float = 1e-9  # [-] Newton relative tolerance (DESIGN.md: 1e-10 fails large models)
-    absolute_tolerance: float = 1e-12  # [-] Newton absolute tolerance on the residual
+    absolute_tolerance: float = 1e-10  # [N] Newton absolute tolerance on the residual (round-off floor of the
+    # numerical Jacobian; 1e-12 makes Newton wander in the noise when the loads are zero)
     max_iterations: int = 25  # [-] Newton iterations per load step
     load_steps: int = 10  # [-] load steps of a cold solve (from the stress-free reference)
     max_refinements: int = 3  # [-] times a failed cold solve is retried with 4x as many load steps
     adaptive_step: bool = True  # let Exudyn shrink a load step that fails (within one attempt)
     numerical_jacobian: bool = True  # DESIGN.md: the GE beam's analytic Jacobian stalls Newton for stiff EA
     warm_start: bool = True  # re-solve from the previous displacement with one load step before going cold
+    warm_predictor: str = "local"  # "displacement" (raw increment), "world" or "local" (rotation transported)
+    modified_newton_warm: bool = False  # warm attempts reuse the Jacobian (modified Newton); measured no faster
 
 
 @dataclass
@@ -286,13 +289,7 @@ class BeamChain:
         for k, sec in enumerate(self.sections):
             nodes = [self._nodes[k], self._nodes[k + 1]]
             if self.formulation == "ge_beam":
-                bs = exu.BeamSection()
-                stiffness = np.diag([sec.EA, sec.GA, sec.GA, sec.GJ, sec.EI, sec.EI])
-                bs.stiffnessMatrix = stiffness
-                bs.dampingMatrix = sec.damping_time * stiffness
-                bs.massPerLength = sec.mass_per_length
-                j = sec.rotary_inertia_per_length
-                bs.inertia = np.diag([2.0 * j, j, j])
+                bs = self._exudyn_section(sec)
                 obj = mbs.AddObject(
                     ei.ObjectBeamGeometricallyExact(nodeNumbers=nodes, length=float(self._lengths[k]), sectionData=bs)
                 )
@@ -314,6 +311,18 @@ class BeamChain:
                 marker = mbs.AddMarker(ei.MarkerBodyMass(bodyNumber=obj))
                 mbs.AddLoad(ei.LoadMassProportional(markerNumber=marker, loadVector=list(self.gravity)))
         self._clamp()
+
+    @staticmethod
+    def _exudyn_section(sec: BeamSection) -> exu.BeamSection:
+        bs = exu.BeamSection()
+        # strains (axial, shear y, shear z) and curvatures (torsion, bending about y, bending about z)
+        stiffness = np.diag([sec.EA, sec.GA, sec.GA, sec.GJ, sec.EI, sec.EI])
+        bs.stiffnessMatrix = stiffness
+        bs.dampingMatrix = sec.damping_time * stiffness
+        bs.massPerLength = sec.mass_per_length
+        j = sec.rotary_inertia_per_length
+        bs.inertia = np.diag([2.0 * j, j, j])
+        return bs
 
     def _clamp(self) -> None:
         mbs = self.mbs
@@ -404,11 +413,13 @@ class BeamChain:
         self._coord_index = np.array([self.mbs.GetNodeODE2Index(n) for n in self._nodes], dtype=int)
         self._assembled = True
 
-    def _simulation_settings(self, load_steps: int, adaptive: bool) -> exu.SimulationSettings:
+    def _simulation_settings(self, load_steps: int, adaptive: bool, modified: bool = False) -> exu.SimulationSettings:
         s = self.settings
         ss = exu.SimulationSettings()
         ss.solution.file.write = False
         ss.linearSolver.solverType = exu.LinearSolverType.EigenSparse
+        ss.linearSolver.reuseAnalyzedPattern = True  # the sparsity pattern never changes between solves
+        ss.staticSolver.newton.useModifiedNewton = bool(modified)
         ss.staticSolver.verboseMode = 0
         ss.staticSolver.newton.relativeTolerance = s.relative_tolerance
         ss.staticSolver.newton.absoluteTolerance = s.absolute_tolerance
@@ -479,6 +490,8 @@ class BeamChain:
             self.mbs.SetNodeParameter(n, "referenceCoordinates", [float(v) for v in new[i]])
         for k, e in enumerate(self._elements):
             self.mbs.SetObjectParameter(e, "length", float(lengths[k]))
+        if not keep_configuration and self._last_good_ode2 is not None and self.formulation == "ge_beam":
+            self._last_good_ode2 = self._transport_deformation(old, new, self._last_good_ode2)
         if keep_configuration:
             for cfg in (exu.ConfigurationType.Current, exu.ConfigurationType.Initial):
                 q = np.array(self.mbs.systemData.GetODE2Coordinates(configuration=cfg))
@@ -487,14 +500,69 @@ class BeamChain:
                 q[idx] += old - new
                 self.mbs.systemData.SetODE2Coordinates(q.tolist(), configuration=cfg)
 
+    def _transport_deformation(self, old: np.ndarray, new: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """Warm-start displacement for a moved reference: keep each node's displacement (world frame) and its
+        rotation relative to the reference, so that the deformation, not the raw quaternion increment, carries over.
+        """
+        q = q.copy()
+        idx = self._coord_index[:, None] + np.arange(7)[None, :]
+        ep_old = old[:, 3:] + q[idx][:, 3:]
+        r_cur = rotation_from_euler_parameters(ep_old)
+        r_old = rotation_from_euler_parameters(old[:, 3:])
+        r_new = rotation_from_euler_parameters(new[:, 3:])
+        mode = self.settings.warm_predictor
+        if mode == "world":
+            target = np.einsum("kij,klj,klm->kim", r_cur, r_old, r_new)  # R_cur R_old^T R_new
+        elif mode == "local":
+            target = np.einsum("kij,kjl,kln->kin", r_new, np.transpose(r_old, (0, 2, 1)), r_cur)  # R_new R_old^T R_cur
+        else:
+            return q
+        ep_t = np.array([euler_parameters(r) for r in target])
+        flip = np.einsum("ij,ij->i", ep_t, new[:, 3:]) < 0
+        ep_t[flip] *= -1.0
+        disp = q[idx]
+        disp[:, 3:] = ep_t - new[:, 3:]
+        q[idx] = disp
+        return q
+
+    def set_sections(self, sections: BeamSection | Sequence[BeamSection]) -> None:
+        """Change the element sections in place (stiffness, damping; the mass per length must not change).
+
+        Args:
+            sections: one section for all elements or one per element (length N).
+        """
+        if isinstance(sections, BeamSection):
+            sections = [sections] * self.n_elements
+        sections = list(sections)
+        if len(sections) != self.n_elements:
+            raise ValueError(f"need one section per element ({self.n_elements}), got {len(sections)}")
+        for old, new in zip(self.sections, sections, strict=True):
+            new.validate()
+            if new.mass_per_length != old.mass_per_length:
+                raise ValueError("set_sections cannot change the mass per length (gravity loads are assembled)")
+        mbs = self.mbs
+        for e, old, sec in zip(self._elements, self.sections, sections, strict=True):
+            if sec == old:
+                continue
+            if self.formulation == "ge_beam":
+                mbs.SetObjectParameter(e, "sectionData", self._exudyn_section(sec))
+            else:
+                mbs.SetObjectParameter(e, "bendingStiffness", sec.EI)
+                mbs.SetObjectParameter(e, "axialStiffness", sec.EA)
+                mbs.SetObjectParameter(e, "bendingDamping", sec.damping_time * sec.EI)
+                mbs.SetObjectParameter(e, "axialDamping", sec.damping_time * sec.EA)
+        self.sections = sections
+
     # ------------------------------------------------------------------------------------------------ statics
-    def _attempt(self, load_steps: int, adaptive: bool, q0: np.ndarray, ae0: np.ndarray) -> tuple[bool, int, float]:
+    def _attempt(
+        self, load_steps: int, adaptive: bool, q0: np.ndarray, ae0: np.ndarray, modified: bool = False
+    ) -> tuple[bool, int, float]:
         sd = self.mbs.systemData
         sd.SetODE2Coordinates(q0.tolist(), configuration=exu.ConfigurationType.Initial)
         if ae0.size:
             sd.SetAECoordinates(ae0.tolist(), configuration=exu.ConfigurationType.Initial)
         solver = exu.MainSolverStatic()
-        ss = self._simulation_settings(load_steps, adaptive)
+        ss = self._simulation_settings(load_steps, adaptive, modified)
         try:
             ok = bool(solver.SolveSystem(self.mbs, ss))
         except (exu.SolverError, exu.ExudynError, RuntimeError, ValueError):  # singular Jacobian, diverged
@@ -530,17 +598,17 @@ class BeamChain:
         sd = self.mbs.systemData
         n2 = len(sd.GetODE2Coordinates(configuration=exu.ConfigurationType.Current))
         nae = len(sd.GetAECoordinates(configuration=exu.ConfigurationType.Current))
-        attempts: list[tuple[int, bool, np.ndarray, np.ndarray]] = []
+        attempts: list[tuple[int, bool, np.ndarray, np.ndarray, bool]] = []
         if warm and self._last_good_ode2 is not None:
-            attempts.append((1, False, self._last_good_ode2, self._last_good_ae))
+            attempts.append((1, False, self._last_good_ode2, self._last_good_ae, s.modified_newton_warm))
         steps = max(int(s.load_steps), 1)
         for _ in range(int(s.max_refinements) + 1):
-            attempts.append((steps, s.adaptive_step, np.zeros(n2), np.zeros(nae)))
+            attempts.append((steps, s.adaptive_step, np.zeros(n2), np.zeros(nae), False))
             steps *= 4
         total_it = 0
         residual = float("nan")
-        for k, (steps_k, adaptive, q0, ae0) in enumerate(attempts):
-            ok, it, residual = self._attempt(steps_k, adaptive, q0, ae0)
+        for k, (steps_k, adaptive, q0, ae0, modified) in enumerate(attempts):
+            ok, it, residual = self._attempt(steps_k, adaptive, q0, ae0, modified)
             total_it += it
             if ok:
                 self._last_good_ode2 = np.asarray(sd.GetODE2Coordinates(configuration=exu.ConfigurationType.Current))

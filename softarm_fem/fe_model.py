@@ -1,0 +1,383 @@
+"""The FE ground truth of the arm: an Exudyn beam model built from the arm description.
+
+Modelling choices (each one moves the answer; they are explicit here and switchable in `FESettings`):
+
+- Actuation is the stress-free reference: the chamber law and the PCC geometry give each module's actuated arc
+  (`softarm_fem.kinematics.backbone`), the nodes are placed on it, so with gravity and payload off the FE model
+  reproduces the PCC tip exactly (verification case `pcc_limit`). Gravity and payload then deform it.
+- Chain, base to tip: base_1, arc_1, cap_1, connector, base_2, arc_2, cap_2. Active arcs use the chambered
+  section, base/cap sections the solid section (`softarm_fem.sections`). The connector is a straight element
+  `connector_stiffness_factor` times stiffer than the solid section, carrying the connector mass uniformly: its
+  compliance share is ~ L_c / (factor * L) ~ 6e-5 of the arm's at the default factor 1e3, i.e. micrometres.
+- Stiffness: the rod may stretch and shear (GE beam: EA, GA, EI, GJ). The axial/bending modulus is the wall's
+  tangent modulus mu (1 + 3 lambda^-4) (the fibre-constrained Neo-Hookean law of the chamber model). With
+  ``tangent_modulus="actuated"`` (default) it is taken at each module's actuated chamber stretches (mean over its
+  three chambers, times their `modulus_scale`): that is the law's linearisation about the actuated state, which is
+  what gravity and payload perturb, the pressures being held. ``"rest"`` uses 4 mu everywhere. Passive sections
+  are never stretched: 4 mu. Shear modulus mu.
+- The payload (plus the spec's `tip_mass`) hangs at the tip: a dead force m g along the spec's gravity.
+- Damping for dynamic runs: Kelvin-Voigt, D = tau C, with tau = 2 zeta / omega_1 so that the first bending mode
+  of the unloaded straight arm has the spec's damping ratio zeta.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from .beam import (
+    FORMULATIONS,
+    BeamChain,
+    BeamSection,
+    DynamicResult,
+    SolverNotConvergedError,
+    StaticSolverSettings,
+    arc_lengths,
+)
+from .chamber import chamber_stretches
+from .kinematics import PARTS, backbone
+from .sections import section_properties
+from .spec import CHAMBERS_PER_SEGMENT, ArmSpec, validate_payload
+
+# element frames: the GE beam's axis is its local x, the PCC frames' tangent is their local z; the cyclic
+# permutation (x, y, z)_beam = (z, x, y)_pcc is a proper rotation, so R_beam = R_pcc @ _PCC_TO_BEAM
+_PCC_TO_BEAM = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
+
+
+@dataclass(frozen=True)
+class FESettings:
+    """Configuration of the arm FE model (and of `fidelity_levels.FEModel`)."""
+
+    formulation: str = "ge_beam"  # "ge_beam" (ground truth) or "ancf_cable" (planar poses only, no torsion)
+    elements_per_segment: int = 8  # [-] elements per active arc; default from the mesh study (verify: GCI < 0.1 %)
+    elements_per_passive: int = 1  # [-] elements per base/cap section (10 mm, nearly straight)
+    gravity: bool = True  # self-weight of the rod and of the connector
+    payload: bool = True  # apply the payload (and the spec's tip mass) at the tip
+    connector: bool = True  # the connector's mass (its geometry is always there)
+    tangent_modulus: str = "actuated"  # "actuated" (at the chambers' stretch) or "rest" (4 mu)
+    connector_stiffness_factor: float = 1e3  # [-] connector stiffness / solid-section stiffness ("rigid")
+    relative_tolerance: float = 1e-9  # [-] Newton relative tolerance
+    max_iterations: int = 25  # [-] Newton iterations per load step
+    load_steps: int = 10  # [-] load steps of a cold solve
+    max_refinements: int = 3  # [-] cold retries with 4x the load steps
+    warm_start: bool = True  # re-solve from the previous solution first
+    max_payload: float = 5.0  # [kg] inputs above this are refused (guards against grams passed as kg)
+
+    def validate(self) -> None:
+        if self.formulation not in FORMULATIONS:
+            raise ValueError(f"FESettings.formulation {self.formulation!r} is not one of {FORMULATIONS}")
+        if self.tangent_modulus not in ("actuated", "rest"):
+            raise ValueError(f"FESettings.tangent_modulus {self.tangent_modulus!r} is not 'actuated' or 'rest'")
+        for name in ("elements_per_segment", "elements_per_passive", "load_steps", "max_iterations"):
+            value = getattr(self, name)
+            if not (isinstance(value, int | np.integer) and 1 <= value <= 1000):
+                raise ValueError(f"FESettings.{name} = {value} must be an integer in [1, 1000]")
+        if not (isinstance(self.max_refinements, int | np.integer) and 0 <= self.max_refinements <= 10):
+            raise ValueError(f"FESettings.max_refinements = {self.max_refinements} must be an integer in [0, 10]")
+        if not (1e-14 <= self.relative_tolerance <= 1e-3):
+            raise ValueError(f"FESettings.relative_tolerance = {self.relative_tolerance} is outside [1e-14, 1e-3]")
+        if not (1.0 <= self.connector_stiffness_factor <= 1e6):
+            raise ValueError(
+                f"FESettings.connector_stiffness_factor = {self.connector_stiffness_factor} not in [1, 1e6]"
+            )
+
+    def static_solver(self) -> StaticSolverSettings:
+        return StaticSolverSettings(
+            relative_tolerance=self.relative_tolerance,
+            max_iterations=self.max_iterations,
+            load_steps=self.load_steps,
+            max_refinements=self.max_refinements,
+            adaptive_step=self.max_refinements > 0,
+            warm_start=self.warm_start,
+        )
+
+
+@dataclass
+class FESolution:
+    """One converged static solution of the arm.
+
+    Attributes:
+        tip: tip position, world frame, shape (3,) [m].
+        positions: backbone node positions, shape (N, 3) [m], base to tip.
+        rotations: node frames, shape (N, 3, 3); column 2 (local z) is the backbone tangent, as in `kinematics`.
+        part: (N,) index into `kinematics.PARTS` of the piece each node ends.
+        iterations: Newton iterations [-].
+        residual: Newton residual reached [-].
+        time_s: wall time of the solve [s].
+        warm: whether the warm (one-step) re-solve was accepted.
+    """
+
+    tip: np.ndarray
+    positions: np.ndarray
+    rotations: np.ndarray
+    part: np.ndarray
+    iterations: int
+    residual: float
+    time_s: float
+    warm: bool
+
+
+class ArmFEModel:
+    """Exudyn beam model of the two-module arm, kept alive between solves for fast warm re-solves.
+
+    Args:
+        spec: the arm.
+        settings: model settings; default `FESettings()`.
+    """
+
+    def __init__(self, spec: ArmSpec, settings: FESettings | None = None) -> None:
+        self.spec = spec
+        self.settings = settings or FESettings()
+        self.settings.validate()
+        self._gravity = np.asarray(spec.mounting.gravity, dtype=float)
+        zero = np.zeros(2 * CHAMBERS_PER_SEGMENT)
+        self._part = self._parts_of(zero)
+        pos, rot, _ = self._reference(zero)
+        self._element_part = self._part[1:]
+        self._passive = [section_properties(spec, j, "passive") for j in range(len(spec.segments))]
+        self._active_rest = [section_properties(spec, j, "active") for j in range(len(spec.segments))]
+        self._tau = 0.0
+        self.chain = self._new_chain(pos, rot, self._sections(zero), tip_mass=0.0, damping_time=0.0)
+
+    # -------------------------------------------------------------------------------------------- geometry
+    def _reference(self, pressures: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        pos, rot, stretch = self.references(pressures[None, :])
+        return pos[0], rot[0], self._part if hasattr(self, "_part") else self._parts_of(pressures)
+
+    def _parts_of(self, pressures: np.ndarray) -> np.ndarray:
+        s = self.settings
+        return np.asarray(backbone(pressures[None, :], self.spec, s.elements_per_segment, s.elements_per_passive).part)
+
+    def references(self, pressures: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Stress-free reference of a batch: node positions (B, N, 3) [m], beam frames (B, N, 3, 3) (local x =
+        tangent) and chamber stretches (B, 6) [-]. Batched, so a sweep pays the PCC geometry once."""
+        s = self.settings
+        p = np.asarray(pressures, dtype=float)
+        bb = backbone(p, self.spec, s.elements_per_segment, s.elements_per_passive)
+        pos = np.asarray(bb.positions, dtype=float)
+        rot = np.asarray(bb.rotations, dtype=float) @ _PCC_TO_BEAM
+        stretch = np.asarray(chamber_stretches(p, self.spec), dtype=float)
+        return pos, rot, stretch
+
+    def _sections(
+        self, pressures: np.ndarray, damping_time: float = 0.0, stretch: np.ndarray | None = None
+    ) -> list[BeamSection]:
+        spec, s = self.spec, self.settings
+        if stretch is None:
+            stretch = np.asarray(chamber_stretches(pressures[None, :], spec), dtype=float)[0]
+        scale = np.asarray(spec.modulus_scale, dtype=float)
+        per_part: dict[str, BeamSection] = {}
+        for j in range(len(spec.segments)):
+            passive, active = self._passive[j], self._active_rest[j]
+            lam = stretch[CHAMBERS_PER_SEGMENT * j : CHAMBERS_PER_SEGMENT * (j + 1)]
+            ms = scale[CHAMBERS_PER_SEGMENT * j : CHAMBERS_PER_SEGMENT * (j + 1)]
+            if s.tangent_modulus == "actuated":
+                # mean wall tangent modulus mu (1 + 3 lambda^-4) of the three chambers, relative to its rest value 4 mu
+                factor = float(np.mean(ms * (1.0 + 3.0 * lam**-4)) / 4.0)
+            else:
+                factor = float(np.mean(ms))
+            per_part[f"arc_{j + 1}"] = _beam_section(active, factor, 1.0, damping_time)
+            for name in (f"base_{j + 1}", f"cap_{j + 1}"):
+                per_part[name] = _beam_section(passive, 1.0, 1.0, damping_time)
+        passive0 = self._passive[0]
+        length = spec.connector.length
+        mass = spec.connector.mass if s.connector else 0.0
+        k = s.connector_stiffness_factor
+        mu_c = mass / length if length > 0 else 0.0
+        per_part["connector"] = BeamSection(
+            EA=k * passive0.EA,
+            GA=k * passive0.GA,
+            EI=k * passive0.EI,
+            GJ=k * passive0.GJ,
+            mass_per_length=mu_c,
+            # rotary inertia of a solid cylinder of the connector's mass and the section's radius of gyration
+            rotary_inertia_per_length=mu_c * passive0.second_moment / passive0.area,
+            damping_time=damping_time,
+        )
+        return [per_part[PARTS[p]] for p in self._element_part]
+
+    def _new_chain(
+        self, pos: np.ndarray, rot: np.ndarray, sections: list[BeamSection], tip_mass: float, damping_time: float
+    ) -> BeamChain:
+        s = self.settings
+        chain = BeamChain(
+            pos,
+            rot,
+            sections,
+            formulation=s.formulation,  # type: ignore[arg-type]
+            gravity=self._gravity if s.gravity else np.zeros(3),
+            settings=s.static_solver(),
+        )
+        self._payload_handle = chain.add_force(-1, [0.0, 0.0, 0.0])
+        if tip_mass > 0:
+            chain.add_point_mass(-1, tip_mass)
+        return chain
+
+    # --------------------------------------------------------------------------------------------- statics
+    def _check(self, pressures: np.ndarray, payload: float) -> tuple[np.ndarray, float]:
+        p = self.spec.validate_pressures(np.asarray(pressures, dtype=float).reshape(1, -1))[0]
+        m = float(validate_payload(np.array([payload], dtype=float), 1, self.settings.max_payload)[0])
+        return p, m
+
+    def solve(self, pressures: np.ndarray, payload: float = 0.0) -> FESolution:
+        """Static equilibrium for one pressure set.
+
+        Args:
+            pressures: gauge chamber pressures, shape (6,) [Pa], within the spec's bounds.
+            payload: mass at the tip [kg] (ignored when `settings.payload` is False).
+
+        Returns:
+            The converged `FESolution`.
+
+        Raises:
+            ValueError: pressure out of bounds / NaN, or payload negative / NaN / above `max_payload`.
+            SolverNotConvergedError: no attempt converged (carries the residual reached).
+        """
+        p, m = self._check(pressures, payload)
+        t0 = time.perf_counter()
+        pos, rot, stretch = self.references(p[None, :])
+        return self._solve_prepared(p, m, pos[0], rot[0], stretch[0], t0)
+
+    def _solve_prepared(
+        self, p: np.ndarray, m: float, pos: np.ndarray, rot: np.ndarray, stretch: np.ndarray, t0: float
+    ) -> FESolution:
+        """Solve for checked inputs whose reference (from `references`) is already computed."""
+        chain = self.chain
+        chain.set_reference(pos, rot, arc_lengths(pos, rot))
+        chain.set_sections(self._sections(p, self._tau, stretch))
+        total = (m + self.spec.tip_mass) if self.settings.payload else 0.0
+        chain.set_load(self._payload_handle, total * self._gravity)
+        result = chain.solve_static()
+        return FESolution(
+            tip=result.positions[-1].copy(),
+            positions=result.positions,
+            rotations=result.rotations @ _PCC_TO_BEAM.T,
+            part=self._part,
+            iterations=result.iterations,
+            residual=result.residual,
+            time_s=time.perf_counter() - t0,
+            warm=result.warm,
+        )
+
+    def solve_sequence(self, pressures: np.ndarray, payload: np.ndarray) -> list[FESolution | SolverNotConvergedError]:
+        """Solve a batch in the given order (each warm-started from the one before), never raising for a sample.
+
+        Args:
+            pressures: (B, 6) [Pa], within bounds.
+            payload: (B,) [kg].
+
+        Returns:
+            One entry per sample: its `FESolution`, or the `SolverNotConvergedError` it raised.
+
+        Raises:
+            ValueError: if any input is out of range (checked for the whole batch before solving).
+        """
+        p = self.spec.validate_pressures(pressures)
+        m = validate_payload(payload, p.shape[0], self.settings.max_payload)
+        pos, rot, stretch = self.references(p)
+        out: list[FESolution | SolverNotConvergedError] = []
+        for k in range(p.shape[0]):
+            try:
+                out.append(self._solve_prepared(p[k], float(m[k]), pos[k], rot[k], stretch[k], time.perf_counter()))
+            except SolverNotConvergedError as err:
+                out.append(err)
+        return out
+
+    def reset(self) -> None:
+        """Forget the previous solution, so that the next solve is a cold one (for timing cold solves)."""
+        self.chain._last_good_ode2 = None
+        self.chain._last_good_ae = None
+
+    # -------------------------------------------------------------------------------------------- dynamics
+    def damping_time(self) -> float:
+        """Kelvin-Voigt time constant tau = 2 zeta / omega_1 [s] of the straight unloaded arm's first mode."""
+        zero = np.zeros(2 * CHAMBERS_PER_SEGMENT)
+        pos, rot, _ = self._reference(zero)
+        chain = BeamChain(pos, rot, self._sections(zero), formulation="ge_beam", settings=self.settings.static_solver())
+        f1 = float(chain.eigenfrequencies(1)[0])
+        return 2.0 * self.spec.material.damping_ratio / (2.0 * math.pi * f1)
+
+    def step_response(
+        self,
+        schedule: Sequence[tuple[float, np.ndarray]],
+        payload: float,
+        duration: float,
+        step_size: float = 2e-3,
+    ) -> DynamicResult:
+        """Tip trajectory for a piecewise-constant pressure schedule, starting from static equilibrium.
+
+        GE beam only. The payload (plus tip mass) is a point mass at the tip (its weight included).
+
+        Args:
+            schedule: (start time [s], pressures (6,) [Pa]) pairs, the first at t = 0, times increasing.
+            payload: tip mass [kg].
+            duration: total simulated time [s].
+            step_size: implicit time step [s].
+
+        Returns:
+            `DynamicResult`: time (T,) [s] and tip positions (T, 1, 3) [m].
+        """
+        if self.settings.formulation != "ge_beam":
+            raise ValueError("dynamic runs use the GE beam (formulation 'ge_beam')")
+        if not schedule or schedule[0][0] != 0.0:
+            raise ValueError("the pressure schedule must start at t = 0 s")
+        times = [float(t) for t, _ in schedule] + [float(duration)]
+        if any(b <= a for a, b in zip(times[:-1], times[1:], strict=True)):
+            raise ValueError(f"schedule times {times[:-1]} s must increase and stay below duration {duration} s")
+        checked = [self._check(p, payload) for _, p in schedule]
+        m = checked[0][1]
+        tau = self.damping_time()
+        p0 = checked[0][0]
+        pos, rot, _ = self._reference(p0)
+        tip_mass = (m + self.spec.tip_mass) if self.settings.payload else 0.0
+        chain = self._new_chain(pos, rot, self._sections(p0, tau), tip_mass=tip_mass, damping_time=tau)
+        chain.solve_static()
+        all_t, all_x = [], []
+        for k, (p, _) in enumerate(checked):
+            if k > 0:
+                pos, rot, _ = self._reference(p)
+                chain.set_reference(pos, rot, keep_configuration=True)
+                chain.set_sections(self._sections(p, tau))
+            res = chain.run_dynamic(times[k + 1] - times[k], step_size, record_nodes=(-1,))
+            start = 0 if k == 0 else 1
+            all_t.append(res.time[start:] + times[k])
+            all_x.append(res.positions[start:])
+        return DynamicResult(time=np.concatenate(all_t), positions=np.concatenate(all_x))
+
+    def eigenfrequencies(self, pressures: np.ndarray, payload: float = 0.0, count: int = 3) -> np.ndarray:
+        """Eigenfrequencies [Hz] of the arm linearised about its static equilibrium, shape (count,).
+
+        The payload (plus tip mass) is a point mass at the tip. Bending modes of the symmetric section come in
+        near-degenerate pairs; all values are returned, lowest first.
+        """
+        p, m = self._check(pressures, payload)
+        pos, rot, _ = self._reference(p)
+        tip_mass = (m + self.spec.tip_mass) if self.settings.payload else 0.0
+        chain = self._new_chain(pos, rot, self._sections(p), tip_mass=tip_mass, damping_time=0.0)
+        chain.solve_static()
+        return chain.eigenfrequencies(count)
+
+
+def _beam_section(props, modulus_factor: float, shear_factor: float, damping_time: float) -> BeamSection:
+    """`BeamSection` from `sections.SectionProperties`, axial/bending scaled by `modulus_factor`."""
+    return BeamSection(
+        EA=modulus_factor * props.EA,
+        GA=shear_factor * props.GA,
+        EI=modulus_factor * props.EI,
+        GJ=shear_factor * props.GJ,
+        mass_per_length=props.mass_per_length,
+        rotary_inertia_per_length=props.mass_per_length * props.second_moment / props.area,
+        damping_time=damping_time,
+    )
+
+
+def default_settings(**changes: object) -> FESettings:
+    """`FESettings()` with `changes` applied (a convenience for `dataclasses.replace`)."""
+    return replace(FESettings(), **changes)
+
+
+__all__ = ["ArmFEModel", "FESettings", "FESolution", "default_settings"]
