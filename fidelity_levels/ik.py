@@ -38,8 +38,8 @@ class IKSettings:
 
     max_iterations: int = 50  # [-] LM iterations per start (converged and stalled targets stop early)
     tolerance: float = 1e-6  # [m] tip residual below which a target counts as reached (1 micron)
-    regularisation: float = 1e-5  # [m^2] initial weight w of |x|^2 (pull towards low pressures), decays to 0
-    regularisation_decay: float = 0.3  # [-] factor on w per iteration; w is set to 0 below 1e-14 m^2
+    regularisation: float = 1e-3  # [m^2] initial weight w of |x|^2 (pull towards low pressures), decays to 0
+    regularisation_decay: float = 0.4  # [-] factor on w per iteration; w is set to 0 below 1e-14 m^2
     initial_damping: float = 1e-3  # [m^2] initial LM damping mu
     starts: tuple[float, ...] = (0.05, 0.5)  # [-] uniform retry starts in the unit box (fraction of range)
     table_size: int = 4096  # [-] Sobol pressure sets in the nearest-neighbour start table (0: no table)

@@ -48,6 +48,9 @@ class SegmentSpec:
     """Angular position [rad] of chambers 1..3 about the module's axis, from the arm's local +x axis (a module
     mounted with a twist on the connector simply has its chamber angles shifted)."""
 
+    def __post_init__(self) -> None:
+        self.validate()
+
     def validate(self, owner: str = "segment") -> None:
         for name, unit in (("active_length", "m"), ("outer_radius", "m"), ("chamber_radius", "m")):
             _check_positive(owner, name, getattr(self, name), unit)
@@ -91,6 +94,9 @@ class MaterialSpec:
     density: float = 1070.0  # [kg/m^3] cured silicone rubber
     damping_ratio: float = 0.05  # [-] modal damping of the first bending mode, for dynamic runs only
 
+    def __post_init__(self) -> None:
+        self.validate()
+
     def validate(self, owner: str = "material") -> None:
         _check_positive(owner, "shear_modulus", self.shear_modulus, "Pa")
         _check_positive(owner, "density", self.density, "kg/m^3")
@@ -103,6 +109,9 @@ class ConnectorSpec:
 
     length: float = 0.020  # [m] axial length of the printed part (paper Fig. 2b, estimated)
     mass: float = 0.030  # [kg] PLA part with its fittings and tubing clamps (estimated)
+
+    def __post_init__(self) -> None:
+        self.validate()
 
     def validate(self, owner: str = "connector") -> None:
         _check_positive(owner, "length", self.length, "m", allow_zero=True)
@@ -122,6 +131,9 @@ class MountingSpec:
     base_rotation: tuple[tuple[float, ...], ...] = field(default_factory=_hanging_rotation)
     """Rotation matrix [-] (row-major 3x3) from the arm's local frame (z = rest axis) to the world frame."""
     gravity: tuple[float, float, float] = (0.0, 0.0, -9.81)  # [m/s^2] gravitational acceleration, world frame
+
+    def __post_init__(self) -> None:
+        self.validate()
 
     def validate(self, owner: str = "mounting") -> None:
         pos = np.asarray(self.base_position, dtype=float)

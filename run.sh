@@ -1,0 +1,42 @@
+#!/usr/bin/env bash
+# softarm's two commands on a fresh machine (each sets itself up the first time):
+#   bash run.sh pipeline [--out DIR] [--quick]   the whole study on the embedded default arm
+#   bash run.sh test [pytest args]               the test suite (fast default run; add -m slow for the long ones)
+# Any other arguments run that softarm subcommand:  bash run.sh verify --quick
+set -euo pipefail
+cd "$(dirname "$0")"
+
+PY=${PYTHON:-python3}
+VENV=.venv
+STAMP="$VENV/.installed-$(sha256sum pyproject.toml | cut -c1-16)"
+
+setup() {
+  if [ ! -x "$VENV/bin/python" ]; then
+    echo "[setup] creating virtual environment $VENV" >&2
+    "$PY" -m venv "$VENV"
+  fi
+  if [ ! -f "$STAMP" ]; then
+    echo "[setup] installing softarm and its pinned dependencies (first run only)" >&2
+    "$VENV/bin/python" -m pip install --quiet --upgrade pip
+    # torch==2.13.0 is pinned in pyproject.toml: the CPU wheel this machine carries; no multi-GB CUDA download
+    "$VENV/bin/python" -m pip install --quiet -e '.[dev]'
+    rm -f "$VENV"/.installed-*
+    touch "$STAMP"
+  fi
+}
+
+cmd=${1:-help}
+[ $# -gt 0 ] && shift
+case "$cmd" in
+  test)
+    setup
+    exec "$VENV/bin/python" -m pytest "$@"
+    ;;
+  help|-h|--help)
+    sed -n '2,6p' "$0" | sed 's/^# \{0,1\}//'
+    ;;
+  *)
+    setup
+    exec "$VENV/bin/softarm" "$cmd" "$@"
+    ;;
+esac

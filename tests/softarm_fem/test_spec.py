@@ -1,0 +1,101 @@
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from softarm_fem import ArmSpec, ConnectorSpec, MaterialSpec, SegmentSpec, arm_from_dict, default_arm, load_arm
+from softarm_fem.spec import validate_payload
+
+
+def test_default_arm_bounds_and_length():
+    spec = default_arm()
+    lower, upper = spec.pressure_bounds
+    assert lower.shape == upper.shape == (6,)
+    assert np.all(lower == 0.0) and np.all(upper == 200e3)
+    # 2 x (10 + 140 + 10) mm modules + 20 mm connector
+    assert spec.rest_length == pytest.approx(0.340, abs=1e-12)
+
+
+def test_hash_is_stable_and_content_sensitive():
+    a, b = default_arm(), default_arm()
+    assert a.spec_hash == b.spec_hash and len(a.spec_hash) == 16
+    c = dataclasses.replace(a, material=dataclasses.replace(a.material, shear_modulus=101e3))
+    assert c.spec_hash != a.spec_hash
+
+
+@pytest.mark.parametrize(
+    ("make", "message"),
+    [
+        (lambda: SegmentSpec(active_length=-0.1), r"active_length = -0.1 m"),
+        (lambda: SegmentSpec(chamber_offset=0.025), r"chamber does not fit in the wall"),
+        (lambda: SegmentSpec(chamber_radius=0.012, chamber_offset=0.013), r"chambers overlap"),
+        (lambda: SegmentSpec(chamber_angles=(0.0, 0.1, 0.2)), r"overlap|cannot bend"),
+        (lambda: MaterialSpec(shear_modulus=math.nan), r"shear_modulus = nan Pa"),
+        (lambda: ConnectorSpec(mass=-1.0), r"mass = -1.0 kg"),
+        (lambda: ArmSpec(pressure_min=(0.0,) * 5 + (300e3,)), r"pressure_min\[5\] = 300 kPa exceeds"),
+        (lambda: ArmSpec(pressure_max=(200e3,) * 5), r"pressure_max has 5 entries"),
+        (lambda: ArmSpec(area_scale=(1.0,) * 5 + (0.0,)), r"area_scale\[5\] = 0.0"),
+    ],
+)
+def test_invalid_specs_raise_naming_the_field(make, message):
+    with pytest.raises(ValueError, match=message):
+        make()
+
+
+def test_validate_pressures_names_chamber_value_and_range():
+    spec = default_arm()
+    p = np.zeros((2, 6))
+    p[1, 4] = 250e3
+    with pytest.raises(ValueError, match=r"250 kPa is outside \[0, 200\] kPa \(sample 1, segment 2, chamber 2\)"):
+        spec.validate_pressures(p)
+    p[1, 4] = np.nan
+    with pytest.raises(ValueError, match="nan kPa"):
+        spec.validate_pressures(p)
+    with pytest.raises(ValueError, match=r"shape \(batch, 6\)"):
+        spec.validate_pressures(np.zeros((2, 5)))
+
+
+def test_validate_payload():
+    assert validate_payload(0.1, 3).shape == (3,)
+    with pytest.raises(ValueError, match=r"payload -0.1 kg \(sample 0\) is outside \[0, 5\] kg"):
+        validate_payload(np.array([-0.1]), 1)
+    with pytest.raises(ValueError, match="300 kg"):
+        validate_payload(np.array([300.0]), 1)  # grams passed as kilograms
+
+
+def test_toml_round_trip(tmp_path):
+    text = """
+name = "my-arm"
+pressure_max = [150e3, 150e3, 150e3, 120e3, 120e3, 120e3]
+[segment]
+active_length = 0.12
+[material]
+shear_modulus = 80e3
+[connector]
+mass = 0.05
+"""
+    path = tmp_path / "arm.toml"
+    path.write_text(text)
+    spec = load_arm(path)
+    assert spec.name == "my-arm"
+    assert spec.segments[0].active_length == spec.segments[1].active_length == 0.12
+    assert spec.pressure_bounds[1][3] == 120e3
+    assert spec.material.shear_modulus == 80e3 and spec.connector.mass == 0.05
+    assert arm_from_dict(spec.to_dict()).spec_hash == spec.spec_hash
+
+
+def test_toml_errors(tmp_path):
+    with pytest.raises(ValueError, match="unknown arm field 'colour'"):
+        arm_from_dict({"colour": "red"})
+    with pytest.raises(ValueError, match=r"unknown field\(s\) \['stiffness'\] in \[material\]"):
+        arm_from_dict({"material": {"stiffness": 1.0}})
+    with pytest.raises(FileNotFoundError):
+        load_arm(tmp_path / "missing.toml")
+
+
+def test_packaged_default_toml_matches_default_arm():
+    from importlib import resources
+
+    path = resources.files("softarm_fem") / "arms" / "default.toml"
+    assert load_arm(path).spec_hash == default_arm().spec_hash

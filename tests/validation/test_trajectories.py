@@ -1,0 +1,47 @@
+import numpy as np
+import pytest
+
+from fidelity_levels import PCCModel
+from softarm_fem import default_arm
+from validation.trajectories import CircleSpec, circle, trajectory, viviani
+from validation.workspace import sample_workspace
+
+
+def test_circle_is_the_papers_circle():
+    pts = circle()
+    assert pts.shape == (50, 3)
+    assert np.allclose(np.hypot(pts[:, 0], pts[:, 1]), CircleSpec().radius, atol=1e-15)
+    assert np.ptp(pts[:, 2]) == 0.0
+    steps = np.linalg.norm(np.diff(np.vstack([pts, pts[:1]]), axis=0), axis=1)
+    assert np.ptp(steps) < 1e-12  # uniformly spaced
+
+
+def test_viviani_is_uniform_in_arc_length_and_three_dimensional():
+    pts = viviani()
+    assert pts.shape == (50, 3)
+    steps = np.linalg.norm(np.diff(np.vstack([pts, pts[:1]]), axis=0), axis=1)
+    assert np.ptp(steps) < 1e-3 * steps.mean()  # chords of equal arcs on a smooth curve (polyline resampling)
+    r = np.hypot(pts[:, 0], pts[:, 1])
+    assert r.min() < 0.01 and r.max() > 0.099  # from the arm axis out to 100 mm
+    assert np.ptp(pts[:, 2]) > 0.02  # not planar
+
+
+@pytest.mark.parametrize("name", ["circle", "viviani"])
+def test_trajectories_are_fully_reachable_by_the_pcc_ik(name):
+    model = PCCModel(default_arm())
+    res = model.inverse(trajectory(name), 0.0)
+    assert res.success.all()
+
+
+def test_unknown_trajectory_lists_the_valid_ones():
+    with pytest.raises(ValueError, match="valid trajectories: circle, viviani"):
+        trajectory("lemniscate")
+
+
+def test_workspace_extent():
+    ws = sample_workspace(PCCModel(default_arm()), samples=4096)
+    assert ws.tips.shape == (4096, 3)
+    # straight arm length bounds the reach: nothing above the base, nothing farther than the fully elongated arm
+    assert ws.upper[2] < 0.0
+    assert np.linalg.norm(ws.tips, axis=1).max() < 0.46
+    assert ws.max_radius > 0.2
