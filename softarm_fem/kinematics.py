@@ -136,38 +136,39 @@ def backbone(pressures: Array, spec: ArmSpec, points_per_arc: int = 8, points_pe
     xp = B.namespace(pressures)
     lengths = chamber_lengths(pressures, spec)
     batch = lengths.shape[:-1]
-    rot0 = B.asarray_like(spec.mounting.rotation, lengths)
+    rot = B.eye_like(3, batch, lengths) @ B.asarray_like(spec.mounting.rotation, lengths)
     pos = B.asarray_like(spec.mounting.base_position, lengths) + B.zeros_like(lengths[..., :3])
-    rot = B.eye_like(3, batch, lengths) @ rot0
-    positions, rotations = [pos], [rot]
-    rest_s, parts, fracs = [0.0], [0], [0.0]
+    positions, rotations = [pos[..., None, :]], [rot[..., None, :, :]]
+    rest_s, parts, fracs = [np.zeros(1)], [np.zeros(1, dtype=int)], [np.zeros(1)]
     s_at = 0.0
+    # all points of a piece at once: the arc pose is elementwise in (s, a, c), so fractions t broadcast as (..., n)
     for k, (_name, rest_len, sac) in enumerate(_pieces(lengths, spec)):
-        n = points_per_arc if sac is not None else points_per_passive
         if rest_len == 0.0:
             continue
-        start_pos, start_rot = pos, rot
-        for i in range(1, n + 1):
-            t = i / n
-            if sac is None:
-                d_pos, d_rot = B.zeros_like(pos) + B.asarray_like([0.0, 0.0, t * rest_len], pos), None
-            else:
-                s, a, c = sac
-                d_pos, d_rot = arc_pose(t * s, t * a, t * c)
-            pos = start_pos + (start_rot @ d_pos[..., None])[..., 0]
-            rot = start_rot if d_rot is None else start_rot @ d_rot
-            positions.append(pos)
-            rotations.append(rot)
-            rest_s.append(s_at + t * rest_len)
-            parts.append(k)
-            fracs.append(t)
+        n = points_per_arc if sac is not None else points_per_passive
+        t_np = np.arange(1, n + 1) / n
+        t = B.asarray_like(t_np, lengths)
+        if sac is None:  # straight: along the piece's start tangent, frame unchanged
+            pts = pos[..., None, :] + (t * rest_len)[:, None] * rot[..., None, :, 2]
+            rots = xp.broadcast_to(rot[..., None, :, :], (*batch, n, 3, 3))
+        else:
+            s, a, c = (v[..., None] * t for v in sac)
+            d_pos, d_rot = arc_pose(s, a, c)  # (..., n, 3), (..., n, 3, 3)
+            pts = pos[..., None, :] + (rot[..., None, :, :] @ d_pos[..., None])[..., 0]
+            rots = rot[..., None, :, :] @ d_rot
+        positions.append(pts)
+        rotations.append(rots)
+        pos, rot = pts[..., -1, :], rots[..., -1, :, :]
+        rest_s.append(s_at + t_np * rest_len)
+        parts.append(np.full(n, k))
+        fracs.append(t_np)
         s_at += rest_len
     return Backbone(
-        positions=xp.stack(positions, -2),
-        rotations=xp.stack(rotations, -3),
-        rest_arclength=np.asarray(rest_s),
-        part=np.asarray(parts),
-        fraction=np.asarray(fracs),
+        positions=xp.concatenate(positions, -2),
+        rotations=xp.concatenate(rotations, -3),
+        rest_arclength=np.concatenate(rest_s),
+        part=np.concatenate(parts),
+        fraction=np.concatenate(fracs),
     )
 
 
