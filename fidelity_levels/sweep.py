@@ -78,6 +78,7 @@ class SampleDesign:
     (a held-out grid evaluated per payload); `payload_range` then only applies to the anchor samples."""
     n_per_anchor: int = 4  # [-] local samples around each anchor pressure set
     anchor_spread: float = 0.05  # [-] std of the local perturbation, as a fraction of each chamber's pressure range
+    anchor_payload_spread: float = 0.025  # [kg] std of the payload around an anchor that has its own payload
     seed: int = 0  # [-] seeds the Sobol scramble and the local perturbations
 
     def validate(self) -> None:
@@ -95,7 +96,10 @@ class SampleDesign:
 
 
 def design_samples(
-    spec: ArmSpec, design: SampleDesign, anchors: np.ndarray | None = None
+    spec: ArmSpec,
+    design: SampleDesign,
+    anchors: np.ndarray | None = None,
+    anchor_payload: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Draw the samples of a design.
 
@@ -104,6 +108,8 @@ def design_samples(
         design: the sample design.
         anchors: extra pressure sets to sample around, shape (M, 6) [Pa] (e.g. IK solutions along the test
             trajectories); `fidelity_levels` does not import `validation`, so the caller computes them.
+        anchor_payload: (M,) [kg] the payload each anchor belongs to (e.g. an IK solution under that payload), or
+            NaN / None: then its samples draw the payload uniformly over `payload_range`.
 
     Returns:
         pressures (N, 6) [Pa] and payload (N,) [kg]: the Sobol part first, then the anchor part, in a fixed,
@@ -136,11 +142,17 @@ def design_samples(
         if a.ndim != 2 or a.shape[1] != NUM_CHAMBERS:
             raise ValueError(f"anchors must have shape (M, 6) [Pa], got {a.shape}")
         spec.validate_pressures(a)
+        am = np.full(len(a), np.nan) if anchor_payload is None else np.asarray(anchor_payload, dtype=float)
+        if am.shape != (len(a),):
+            raise ValueError(f"anchor_payload must have shape ({len(a)},) [kg], got {am.shape}")
         a = np.repeat(a, design.n_per_anchor, axis=0)
+        am = np.repeat(am, design.n_per_anchor)
         p = np.clip(a + rng.normal(size=a.shape) * design.anchor_spread * span, lower, upper)
         m_lo, m_hi = design.payload_range
+        uniform = rng.uniform(m_lo, m_hi, size=len(p))
+        local = np.clip(np.nan_to_num(am) + rng.normal(size=len(p)) * design.anchor_payload_spread, m_lo, m_hi)
         parts_p.append(p)
-        parts_m.append(rng.uniform(m_lo, m_hi, size=len(p)))
+        parts_m.append(np.where(np.isnan(am), uniform, local))
     if not parts_p:
         return np.zeros((0, NUM_CHAMBERS)), np.zeros(0)
     return np.concatenate(parts_p), np.concatenate(parts_m)
@@ -668,6 +680,7 @@ def generate_dataset(
     design: SampleDesign,
     *,
     anchors: np.ndarray | None = None,
+    anchor_payload: np.ndarray | None = None,
     settings: Any = None,
     plant_factory: PlantFactory = default_plant_factory,
     executor: cf.Executor | None = None,
@@ -675,7 +688,7 @@ def generate_dataset(
     progress: bool = True,
 ) -> tuple[SweepResult, SweepStats]:
     """`design_samples` then `run_sweep`: create, resume or reuse the dataset of a design at `root`."""
-    pressures, payload = design_samples(spec, design, anchors)
+    pressures, payload = design_samples(spec, design, anchors, anchor_payload)
     return run_sweep(
         root,
         spec,
