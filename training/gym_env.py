@@ -1,0 +1,149 @@
+"""`SoftArmReachEnv`: the reaching MDP as a single gymnasium environment, over any fidelity level (``fem`` too).
+
+Registered as ``softarm/SoftArmReach-v0`` (see `training.__init__`), so other libraries (Stable-Baselines3, ...)
+can ``gymnasium.make`` it. It runs exactly the MDP of `SoftArmVecEnv` (`training.mdp.ReachMDP`), one episode at a
+time: ``terminated`` is always False (reaching has no terminal state) and ``truncated`` is True after
+``cfg.episode_length`` steps.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+from gymnasium import spaces
+
+from training.config import EnvConfig
+from training.mdp import ACTION_DIM, OBS_DIM, ReachMDP, Tasks, TorchPrior, torch_plant
+
+LEVEL_NAMES = ("pcc", "reduced", "fem")
+"""Level names `make_level` understands."""
+
+
+def make_level(name: str, spec: Any, reduced_path: str | None = None) -> Any:
+    """A fidelity level by name.
+
+    Args:
+        name: ``"pcc"``, ``"reduced"`` (needs `reduced_path`, an artifact from ``softarm calibrate``) or ``"fem"``.
+        spec: The arm.
+        reduced_path: Path of the calibrated reduced model.
+
+    Raises:
+        ValueError: For an unknown name, or ``"reduced"`` without a path.
+    """
+    if name == "pcc":
+        from fidelity_levels import PCCModel
+
+        return PCCModel(spec)
+    if name == "reduced":
+        if reduced_path is None:
+            raise ValueError("level 'reduced' needs the calibrated model: pass its path (softarm calibrate writes it)")
+        from fidelity_levels.reduced import ReducedModel
+
+        return ReducedModel.load(reduced_path, spec)
+    if name == "fem":
+        from fidelity_levels import FEModel
+
+        return FEModel(spec)
+    raise ValueError(f"unknown fidelity level {name!r}; choose one of {LEVEL_NAMES}")
+
+
+class SoftArmReachEnv(gym.Env):
+    """Move the tip of a soft arm to a reachable target by changing chamber pressures.
+
+    Observation (13,) float32 and action (6,) float32 in [-1, 1] as in `training.mdp`. The reward is
+    `training.reward.reaching_reward`; ``info`` carries the tip error [m], the reward terms and whether a pressure
+    hit its bound.
+
+    Args:
+        level: A fidelity level object, or its name (see `make_level`).
+        cfg: The MDP config (``num_envs`` is ignored: this is one environment).
+        spec: The arm (kept as ``self.arm``); defaults to ``level.spec``, or to the default arm for a level name.
+        prior: IK prior override; defaults to PCC IK for ``cfg.prior == "ik"``.
+        reduced_path: Reduced-model artifact for ``level="reduced"``.
+        render_mode: Unused (no rendering); accepted for the gymnasium API.
+    """
+
+    metadata: dict[str, Any] = {"render_modes": []}
+
+    def __init__(
+        self,
+        level: Any = "pcc",
+        cfg: EnvConfig | None = None,
+        spec: Any = None,
+        prior: TorchPrior | None = None,
+        reduced_path: str | None = None,
+        render_mode: str | None = None,
+    ) -> None:
+        super().__init__()
+        if isinstance(level, str):
+            if spec is None:
+                from softarm_fem.spec import default_arm
+
+                spec = default_arm()
+            level = make_level(level, spec, reduced_path)
+        self.level = level
+        # Not `self.spec`: gymnasium reserves that name for the registration's EnvSpec.
+        self.arm = level.spec if spec is None else spec
+        self.cfg = EnvConfig() if cfg is None else cfg
+        self.render_mode = render_mode
+        self.mdp = ReachMDP(self.arm, self.cfg, torch_plant(level), prior, "cpu", torch.float64)
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(OBS_DIM,), dtype=np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(ACTION_DIM,), dtype=np.float32)
+        self._generator = torch.Generator(device="cpu")
+        self._t = 0
+        self.targets = self.payloads = self.pressures = self.tip = self.error = None
+
+    def _obs(self) -> np.ndarray:
+        return self.mdp.observe(self.tip, self.targets, self.payloads, self.pressures)[0].numpy()
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
+        """Start an episode on a new reachable task.
+
+        Args:
+            seed: Seeds the environment's random generator (gymnasium semantics).
+            options: Optional fixed task: ``"target"`` (3,) [m], ``"payload"`` [kg] and, optionally,
+                ``"start_pressures"`` (6,) [Pa] (otherwise the prior's).
+        """
+        super().reset(seed=seed)
+        self._generator.manual_seed(int(self.np_random.integers(0, 2**62)))
+        options = options or {}
+        if "target" in options:
+            target = torch.as_tensor(np.asarray(options["target"], dtype=float).reshape(1, 3))
+            payload = torch.full((1,), float(options.get("payload", self.cfg.payload_range[0])), dtype=torch.float64)
+            if "start_pressures" in options:
+                start = torch.as_tensor(np.asarray(options["start_pressures"], dtype=float).reshape(1, 6))
+            else:
+                start = self.mdp.start_pressures(target, payload, self._generator)
+            tasks = Tasks(targets=target, payloads=payload, start_pressures=start)
+        else:
+            payload = None
+            if "payload" in options:
+                payload = torch.full((1,), float(options["payload"]), dtype=torch.float64)
+            tasks = self.mdp.sample_tasks(1, self._generator, payloads=payload)
+        self.targets, self.payloads, self.pressures = tasks.targets, tasks.payloads, tasks.start_pressures
+        self.tip = self.mdp.plant(self.pressures, self.payloads).to(torch.float64)
+        self.error = torch.linalg.vector_norm(self.targets - self.tip, dim=-1)
+        self._t = 0
+        return self._obs(), {"error": float(self.error[0])}
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
+        """Apply one normalised pressure change (6,); returns obs, reward, terminated, truncated, info."""
+        if self.targets is None:
+            raise RuntimeError("call reset() before step()")
+        a = torch.as_tensor(np.asarray(action, dtype=np.float64).reshape(1, ACTION_DIM))
+        self.pressures, applied, action_clipped, pressure_clipped = self.mdp.apply_action(self.pressures, a)
+        self.tip = self.mdp.plant(self.pressures, self.payloads).to(torch.float64)
+        reward, terms = self.mdp.reward(self.tip, self.targets, self.error, applied)
+        self.error = torch.linalg.vector_norm(self.targets - self.tip, dim=-1)
+        self._t += 1
+        truncated = self._t >= self.cfg.episode_length
+        info = {
+            "error": float(self.error[0]),
+            "action_clipped": bool(action_clipped.any()),
+            "pressure_clipped": bool(pressure_clipped.any()),
+            **{f"reward_{k}": float(v[0]) for k, v in terms.items()},
+        }
+        return self._obs(), float(reward[0]), False, bool(truncated), info

@@ -1,0 +1,223 @@
+"""The reaching MDP (DESIGN.md "Residual RL", paper section 4.1) as pure tensor functions over any fidelity level.
+
+State (13), normalised: tip position / arm rest length (3), (target - tip) / error scale (3), payload / payload
+scale (1), the six chamber pressures mapped from their bounds to [-1, 1] (6). Action (6) in [-1, 1]: a pressure
+change of ``action * action_scale`` per chamber, the result clipped to the pressure bounds. An episode starts
+from the PCC inverse-kinematics pressures for its target (prior ``ik``, RRL) or from a random in-bound guess
+(prior ``none``, RL), and targets are the tips of random in-bound pressures through the plant, so every target is
+reachable on the level being trained on.
+
+`ReachMDP` holds only constants derived from the arm and the config; the environments (`SoftArmVecEnv`,
+`SoftArmReachEnv`) and evaluation on other levels (`training.evaluation`) hold the state and call it, so all of
+them run exactly the same MDP.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+
+from training.config import EnvConfig
+from training.reward import reaching_reward
+
+OBS_DIM = 13
+"""Observation size: tip (3), target - tip (3), payload (1), pressures (6)."""
+ACTION_DIM = 6
+"""Action size: one pressure change per chamber (segment 1 chambers 1..3, segment 2 chambers 1..3)."""
+
+TorchPlant = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
+"""``plant(pressures (B, 6) [Pa], payload (B,) [kg]) -> tip (B, 3) [m]`` on tensors."""
+TorchPrior = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
+"""``prior(targets (B, 3) [m], payload (B,) [kg]) -> pressures (B, 6) [Pa]`` on tensors."""
+
+
+def torch_plant(level: Any) -> TorchPlant:
+    """A tensor forward map for any fidelity level.
+
+    Torch levels (`fidelity_levels.protocol.TorchLevel`: ``pcc``, ``reduced``) are used directly and stay on the
+    input's device; numpy-only levels (``fem``) are called through numpy on the CPU and the result is moved back
+    to the input's device and dtype.
+
+    Args:
+        level: An object with ``tip_position_torch`` or ``tip_position`` (the fidelity protocol).
+
+    Returns:
+        ``plant(pressures (B, 6) [Pa], payload (B,) [kg]) -> tip (B, 3) [m]``.
+    """
+    if hasattr(level, "tip_position_torch"):
+        return level.tip_position_torch
+
+    def plant(pressures: torch.Tensor, payload: torch.Tensor) -> torch.Tensor:
+        tip = level.tip_position(pressures.detach().cpu().double().numpy(), payload.detach().cpu().double().numpy())
+        return torch.as_tensor(np.asarray(tip), dtype=pressures.dtype, device=pressures.device)
+
+    return plant
+
+
+def pcc_prior(spec: Any) -> TorchPrior:
+    """The RRL prior: batched, bounded PCC inverse kinematics (`fidelity_levels.PCCModel.inverse_torch`).
+
+    The PCC model ignores the payload, which is exactly the model error the residual policy learns to correct.
+    Failed IK solves (targets outside the PCC workspace) still return their bounded best pressures, which is
+    what a controller would start from.
+    """
+    from fidelity_levels import PCCModel
+
+    pcc = PCCModel(spec)
+
+    def prior(targets: torch.Tensor, payload: torch.Tensor) -> torch.Tensor:
+        # The IK's Jacobians use autograd, and resets happen inside rsl-rl's `torch.inference_mode()` rollout:
+        # leave inference mode and work on ordinary copies of the inputs.
+        with torch.inference_mode(False), torch.enable_grad():
+            p = pcc.inverse_torch(targets.clone(), payload.clone()).pressures.detach()
+        return p.to(dtype=targets.dtype, device=targets.device)
+
+    return prior
+
+
+@dataclass(frozen=True)
+class Tasks:
+    """A batch of reaching tasks: where to go, with what load, and where each episode starts.
+
+    Attributes:
+        targets: Target tip positions [m]. Shape: (batch, 3).
+        payloads: Tip payloads [kg]. Shape: (batch,).
+        start_pressures: Chamber pressures at the start of the episode [Pa]. Shape: (batch, 6).
+    """
+
+    targets: torch.Tensor
+    payloads: torch.Tensor
+    start_pressures: torch.Tensor
+
+    def __len__(self) -> int:
+        return int(self.targets.shape[0])
+
+
+class ReachMDP:
+    """Constants and pure functions of the reaching MDP for one arm and one `EnvConfig`.
+
+    Args:
+        spec: The arm (`softarm_fem.ArmSpec`): pressure bounds [Pa] and rest length [m].
+        cfg: The MDP config (validated here, never modified).
+        plant: The forward map episodes run on (see `torch_plant`).
+        prior: The IK prior for ``cfg.prior == "ik"``; defaults to `pcc_prior(spec)`. Unused for ``"none"``.
+        device: Torch device of every tensor this MDP makes.
+        dtype: Floating dtype of the physical state (pressures, tips, targets) and rewards; observations are
+            always float32 (what the policy networks take).
+    """
+
+    def __init__(
+        self,
+        spec: Any,
+        cfg: EnvConfig,
+        plant: TorchPlant,
+        prior: TorchPrior | None = None,
+        device: torch.device | str = "cpu",
+        dtype: torch.dtype = torch.float64,
+    ) -> None:
+        cfg.validate()
+        self.spec = spec
+        self.cfg = cfg
+        self.plant = plant
+        self.device = torch.device(device)
+        self.dtype = dtype
+        lower, upper = spec.pressure_bounds
+        self.lower = torch.as_tensor(np.asarray(lower), dtype=dtype, device=self.device)  # [Pa] (6,)
+        self.upper = torch.as_tensor(np.asarray(upper), dtype=dtype, device=self.device)  # [Pa] (6,)
+        self.tip_scale = float(spec.rest_length)  # [m]
+        if cfg.prior == "ik" and prior is None:
+            prior = pcc_prior(spec)
+        self.prior = prior
+
+    # ------------------------------------------------------------------------------------------------ state
+    def observe(
+        self, tip: torch.Tensor, targets: torch.Tensor, payloads: torch.Tensor, pressures: torch.Tensor
+    ) -> torch.Tensor:
+        """The normalised state.
+
+        Args:
+            tip: Tip positions [m]. Shape: (batch, 3).
+            targets: Targets [m]. Shape: (batch, 3).
+            payloads: Payloads [kg]. Shape: (batch,).
+            pressures: Chamber pressures [Pa]. Shape: (batch, 6).
+
+        Returns:
+            Observations. Shape: (batch, 13), float32.
+        """
+        span = self.upper - self.lower
+        p_norm = torch.where(span > 0, 2.0 * (pressures - self.lower) / span.clamp_min(1e-12) - 1.0, 0.0)
+        obs = torch.cat(
+            [
+                tip / self.tip_scale,
+                (targets - tip) / self.cfg.error_scale,
+                (payloads / self.cfg.payload_scale).unsqueeze(-1),
+                p_norm,
+            ],
+            dim=-1,
+        )
+        return obs.to(torch.float32)
+
+    def apply_action(
+        self, pressures: torch.Tensor, actions: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        """One control step: clip the action to [-1, 1], add it as a pressure change, clip to the bounds.
+
+        Args:
+            pressures: Current pressures [Pa]. Shape: (batch, 6).
+            actions: Raw policy actions (a Gaussian sample may leave [-1, 1]). Shape: (batch, 6).
+
+        Returns:
+            ``(new_pressures [Pa] (batch, 6), applied actions (batch, 6), action_clipped (batch, 6) bool,
+            pressure_clipped (batch, 6) bool)``; the masks say where clipping changed a value, for logging.
+        """
+        actions = actions.to(self.dtype)
+        applied = actions.clamp(-1.0, 1.0)
+        action_clipped = applied != actions
+        raw = pressures + applied * self.cfg.action_scale
+        new = torch.minimum(torch.maximum(raw, self.lower), self.upper)
+        return new, applied, action_clipped, new != raw
+
+    def reward(
+        self, tip: torch.Tensor, targets: torch.Tensor, prev_error: torch.Tensor, applied_actions: torch.Tensor
+    ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        """`training.reward.reaching_reward` with this MDP's reward config."""
+        return reaching_reward(tip, targets, prev_error, applied_actions, self.cfg.reward)
+
+    # ------------------------------------------------------------------------------------------------ tasks
+    def random_pressures(self, n: int, generator: torch.Generator) -> torch.Tensor:
+        """Uniform random in-bound pressures [Pa]. Shape: (n, 6)."""
+        u = torch.rand((n, 6), generator=generator, device=generator.device, dtype=self.dtype).to(self.device)
+        return self.lower + u * (self.upper - self.lower)
+
+    def random_payloads(self, n: int, generator: torch.Generator) -> torch.Tensor:
+        """Payloads [kg] uniform in ``cfg.payload_range``. Shape: (n,)."""
+        lo, hi = self.cfg.payload_range
+        u = torch.rand((n,), generator=generator, device=generator.device, dtype=self.dtype).to(self.device)
+        return lo + u * (hi - lo)
+
+    def start_pressures(
+        self, targets: torch.Tensor, payloads: torch.Tensor, generator: torch.Generator
+    ) -> torch.Tensor:
+        """Episode start pressures [Pa] for the configured prior. Shape: (batch, 6)."""
+        if self.cfg.prior == "ik":
+            assert self.prior is not None
+            p0 = self.prior(targets, payloads).to(self.dtype)
+            return torch.minimum(torch.maximum(p0, self.lower), self.upper)
+        return self.random_pressures(int(targets.shape[0]), generator)
+
+    def sample_tasks(self, n: int, generator: torch.Generator, payloads: torch.Tensor | None = None) -> Tasks:
+        """Reachable tasks: targets are plant tips of random in-bound pressures at the episode's payload.
+
+        Args:
+            n: Number of tasks.
+            generator: Random source; draws are made on its device and moved to this MDP's device, so a CPU
+                generator gives the same tasks on every device.
+            payloads: Payloads [kg], shape (n,); sampled from ``cfg.payload_range`` when omitted.
+        """
+        m = self.random_payloads(n, generator) if payloads is None else payloads.to(self.device, self.dtype)
+        targets = self.plant(self.random_pressures(n, generator), m).to(self.dtype)
+        return Tasks(targets=targets, payloads=m, start_pressures=self.start_pressures(targets, m, generator))

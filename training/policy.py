@@ -1,0 +1,180 @@
+"""Trained policies on disk: the policy directory, loading it for one arm, and ONNX export.
+
+A policy directory (written by `training.runner.train`) holds::
+
+    policy.json          provenance: arm hash, level, prior, seed, package versions, files below
+    config.json          the TrainConfig and the rsl-rl dict that was given to the runner
+    model_final.pt       the rsl-rl checkpoint of the final policy (also model_{it}.pt from rsl-rl itself)
+    policy.onnx          the deterministic actor, observations (batch, 13) -> actions (batch, 6)
+    learning_curve.csv   env steps, wall seconds, held-out MAE [mm] (and .json)
+    events.out.tfevents* TensorBoard logs from rsl-rl
+
+`load_policy(dir, spec)` refuses a directory written for another arm.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from tensordict import TensorDict
+
+from training.config import TrainConfig, config_from_dict, to_rsl_rl_dict
+from training.evaluation import RolloutResult, rollout
+from training.mdp import ACTION_DIM, OBS_DIM, ReachMDP, Tasks, TorchPrior, torch_plant
+
+POLICY_FORMAT = "softarm-policy/1"
+"""Version tag of the policy directory layout (``policy.json["format"]``)."""
+
+
+def build_actor(cfg: TrainConfig, device: torch.device | str = "cpu") -> torch.nn.Module:
+    """An untrained rsl-rl actor (`rsl_rl.models.MLPModel`) exactly as `OnPolicyRunner` builds it for `cfg`."""
+    from rsl_rl.utils import resolve_class
+
+    actor_class, actor_cfg = resolve_class(to_rsl_rl_dict(cfg)["actor"])
+    obs = TensorDict({"policy": torch.zeros(1, OBS_DIM)}, batch_size=[1])
+    return actor_class(obs, {"actor": ["policy"]}, "actor", ACTION_DIM, **actor_cfg).to(device)
+
+
+def actor_fn(actor: torch.nn.Module) -> Any:
+    """``f(obs (B, 13)) -> actions (B, 6)``: the actor's deterministic output (the Gaussian mean)."""
+
+    def f(obs: torch.Tensor) -> torch.Tensor:
+        return actor(TensorDict({"policy": obs}, batch_size=[obs.shape[0]]))
+
+    return f
+
+
+class TrainedPolicy:
+    """A trained residual (or from-scratch) reaching policy for one arm.
+
+    Call it on normalised observations (built by `mdp`, exactly as in training) to get actions in normalised units;
+    `rollout` runs whole episodes on any fidelity level.
+
+    Attributes:
+        directory: Where it was loaded from.
+        config: The training config (its ``env`` is the MDP the policy expects).
+        meta: The ``policy.json`` record (arm hash, level, prior, seed, package versions).
+        actor: The rsl-rl actor, in eval mode.
+    """
+
+    def __init__(self, directory: Path, config: TrainConfig, meta: dict[str, Any], actor: torch.nn.Module) -> None:
+        self.directory = directory
+        self.config = config
+        self.meta = meta
+        self.actor = actor.eval()
+        self.device = next(actor.parameters()).device
+
+    @property
+    def prior(self) -> str:
+        """``"ik"`` (RRL) or ``"none"`` (RL)."""
+        return self.config.env.prior
+
+    @property
+    def level(self) -> str:
+        """Name of the fidelity level it was trained on."""
+        return str(self.meta["level"])
+
+    @torch.inference_mode()
+    def __call__(self, obs: torch.Tensor) -> torch.Tensor:
+        """Deterministic actions (B, 6) for observations (B, 13) (on any device; returned on the input's)."""
+        return actor_fn(self.actor)(obs.to(self.device, torch.float32)).to(obs.device)
+
+    def mdp(self, level: Any, spec: Any, prior: TorchPrior | None = None, device: str = "cpu") -> ReachMDP:
+        """The training MDP (observation builder, action law, reward) with `level` as the plant.
+
+        Args:
+            level: Any fidelity level; numpy-only levels (``fem``) are wrapped by `training.mdp.torch_plant`.
+            spec: The arm (must be the one the policy was trained for).
+            prior: IK prior override; defaults to PCC IK when the policy's prior is ``ik``.
+            device: Torch device of the MDP's tensors.
+        """
+        check_arm(self.meta, spec, self.directory)
+        return ReachMDP(spec, self.config.env, torch_plant(level), prior, device)
+
+    def rollout(self, mdp: ReachMDP, tasks: Tasks, steps: int | None = None) -> RolloutResult:
+        """One deterministic episode per task on ``mdp.plant`` (see `training.evaluation.rollout`)."""
+        return rollout(self, mdp, tasks, steps)
+
+
+def check_arm(meta: dict[str, Any], spec: Any, directory: Path | str) -> None:
+    """Raise `ValueError` unless `spec` is the arm the artifact in `directory` was made for."""
+    if meta.get("arm_hash") != spec.spec_hash:
+        raise ValueError(
+            f"the policy in {directory} was trained for arm {meta.get('arm_name')!r} "
+            f"(spec hash {meta.get('arm_hash')}), not for arm {getattr(spec, 'name', '?')!r} "
+            f"(spec hash {spec.spec_hash}); retrain it for this arm"
+        )
+
+
+def load_policy(directory: str | Path, spec: Any, device: str = "cpu") -> TrainedPolicy:
+    """Load the final policy of a training run for the arm `spec`.
+
+    Args:
+        directory: A policy directory written by `training.runner.train`.
+        spec: The arm the caller will run it on.
+        device: Torch device for the actor.
+
+    Raises:
+        FileNotFoundError: If `directory` has no ``policy.json`` (not a policy directory, or training unfinished).
+        ValueError: If the policy was trained for another arm (spec hash mismatch) or another directory format.
+    """
+    directory = Path(directory)
+    meta_path = directory / "policy.json"
+    if not meta_path.is_file():
+        raise FileNotFoundError(f"{meta_path} not found: {directory} is not a finished softarm training run")
+    meta = json.loads(meta_path.read_text())
+    if meta.get("format") != POLICY_FORMAT:
+        raise ValueError(f"{meta_path} has format {meta.get('format')!r}; this softarm reads {POLICY_FORMAT!r}")
+    check_arm(meta, spec, directory)
+    cfg = config_from_dict(json.loads((directory / "config.json").read_text())["train_config"])
+    actor = build_actor(cfg, device)
+    state = torch.load(directory / meta["checkpoint"], map_location=device, weights_only=False)
+    actor.load_state_dict(state["actor_state_dict"])
+    return TrainedPolicy(directory, cfg, meta, actor)
+
+
+def export_onnx(actor: torch.nn.Module, path: str | Path) -> Path:
+    """Export the deterministic actor to ONNX with a dynamic batch dimension.
+
+    rsl-rl's own `OnPolicyRunner.export_policy_to_onnx` traces a fixed batch of one; this uses the same
+    export module (`MLPModel.as_onnx`) with input ``obs`` (batch, 13) and output ``actions`` (batch, 6).
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    module = actor.as_onnx(verbose=False).to("cpu").eval()
+    tmp = path.with_name(f".{path.name}.tmp")
+    torch.onnx.export(
+        module,
+        (torch.zeros(1, OBS_DIM),),
+        str(tmp),
+        export_params=True,
+        opset_version=18,
+        input_names=["obs"],
+        output_names=["actions"],
+        dynamic_axes={"obs": {0: "batch"}, "actions": {0: "batch"}},
+        dynamo=False,
+    )
+    tmp.replace(path)
+    return path
+
+
+def onnx_max_abs_diff(actor: torch.nn.Module, path: str | Path, obs: torch.Tensor) -> float:
+    """Largest |ONNX - torch| action difference over a batch of observations (B, 13), run with onnxruntime."""
+    try:
+        import onnxruntime as ort
+    except ImportError as err:  # pragma: no cover - listed in the project's dependencies
+        raise ImportError("checking the ONNX export needs onnxruntime: pip install onnxruntime") from err
+    session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    x = obs.detach().to("cpu", torch.float32)
+    onnx_out = session.run(["actions"], {"obs": x.numpy()})[0]
+    was_training = actor.training
+    actor.eval()
+    with torch.inference_mode():
+        device = next(actor.parameters()).device
+        torch_out = actor_fn(actor)(x.to(device)).cpu().numpy()
+    actor.train(was_training)
+    return float(np.max(np.abs(onnx_out - torch_out)))

@@ -1,0 +1,126 @@
+"""`softarm train`: residual RL (``--prior ik``) or RL from scratch (``--prior none``) with rsl-rl PPO.
+
+Thin shell over `training.runner.train`: builds the level and the config from the flags (mm, kPa, g here only),
+shows progress, prints a summary and optionally writes it as JSON (keys as issue 6 specifies).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from pathlib import Path
+
+from validation.commands._common import add_arm_option, add_json_option, arm_from_args
+
+DEFAULT_STEPS = 3_000_000
+"""Default training budget [env steps, summed over environments]."""
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``train`` subcommand."""
+    p = subparsers.add_parser(
+        "train",
+        help="train a reaching policy with rsl-rl PPO (RRL with the IK prior, or RL from scratch)",
+        description="Train a reaching policy with rsl-rl PPO on a fidelity level and report the held-out MAE.",
+    )
+    p.add_argument("--prior", choices=("ik", "none"), default="ik", help="ik: residual RL on the PCC IK; none: RL")
+    p.add_argument("--level", choices=("reduced", "pcc"), default="reduced", help="training level (default reduced)")
+    p.add_argument("--reduced", metavar="PATH", default=None, help="calibrated reduced model (from softarm calibrate)")
+    p.add_argument("--steps", type=int, default=DEFAULT_STEPS, help=f"env steps to train (default {DEFAULT_STEPS:,})")
+    p.add_argument("--seed", type=int, default=0, help="training seed (default 0)")
+    p.add_argument("--out", metavar="DIR", default=None, help="policy directory (default runs/train-LEVEL-PRIOR-sSEED)")
+    p.add_argument("--device", default="cpu", help="torch device: cpu or cuda (default cpu)")
+    p.add_argument("--num-envs", type=int, default=None, help="parallel environments (default from the config)")
+    p.add_argument("--stop-at-mm", type=float, default=None, help="stop once the held-out MAE is <= this [mm]")
+    p.add_argument("--resume", action="store_true", help="continue the run in --out from its latest checkpoint")
+    add_arm_option(p)
+    add_json_option(p)
+    p.set_defaults(func=run)
+
+
+def _level(args: argparse.Namespace, spec):  # noqa: ANN001, ANN202
+    from training.gym_env import make_level
+
+    if args.level == "reduced" and args.reduced is None:
+        raise ValueError(
+            "--level reduced needs --reduced PATH (the model `softarm calibrate` writes); or use --level pcc"
+        )
+    return make_level(args.level, spec, args.reduced)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``softarm train``; returns the exit code."""
+    from rich.console import Console
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+    from rich.table import Table
+
+    from training.config import EnvConfig, TrainConfig
+    from training.runner import train
+    from validation.io import write_json
+
+    if args.device.startswith("cuda"):
+        import torch
+
+        if not torch.cuda.is_available():
+            raise ValueError(f"--device {args.device}: CUDA is not available on this machine (use --device cpu)")
+    if args.steps < 1:
+        raise ValueError(f"--steps {args.steps} must be >= 1")
+    console = Console()
+    spec = arm_from_args(args)
+    level = _level(args, spec)
+    env = EnvConfig(prior=args.prior)
+    if args.num_envs is not None:
+        env = dataclasses.replace(env, num_envs=args.num_envs)
+    cfg = TrainConfig(env=env, total_env_steps=args.steps, seed=args.seed)
+    out = Path(args.out) if args.out else Path("runs") / f"train-{args.level}-{args.prior}-s{args.seed}"
+    console.print(
+        f"[bold]softarm train[/] prior={args.prior} level={args.level} seed={args.seed} device={args.device} "
+        f"envs={cfg.env.num_envs} budget={cfg.num_iterations * cfg.steps_per_iteration:,} steps -> {out}"
+    )
+
+    with Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        TextColumn("{task.completed:,.0f}/{task.total:,.0f} steps"),
+        TextColumn("held-out MAE {task.fields[mae]}"),
+        TimeElapsedColumn(),
+        console=console,
+    ) as progress:
+        task = progress.add_task("training", total=cfg.num_iterations * cfg.steps_per_iteration, mae="-")
+
+        def on_row(row: dict[str, float]) -> None:
+            progress.update(task, completed=row["env_steps"], mae=f"{row['mae_mm']:.2f} mm")
+            if row["env_steps"] == 0:
+                progress.console.print(f"untrained policy: held-out MAE {row['mae_mm']:.2f} mm")
+
+        result = train(
+            level,
+            cfg,
+            out,
+            spec=spec,
+            device=args.device,
+            resume=args.resume,
+            stop_at_mm=args.stop_at_mm,
+            progress=on_row,
+        )
+
+    table = Table(title=f"softarm train: {result.prior} on {result.level} (seed {result.seed})")
+    table.add_column("quantity")
+    table.add_column("value", justify="right")
+    table.add_row("held-out MAE at episode start (prior alone)", f"{result.start_mae_mm:.2f} mm")
+    table.add_row("held-out MAE, untrained policy", f"{result.initial_mae_mm:.2f} mm")
+    table.add_row("held-out MAE, final policy", f"{result.final_mae_mm:.2f} mm")
+    for t in ("10", "5"):
+        steps, wall = result.steps_to_mm[t], result.wall_s_to_mm[t]
+        reached = "not reached" if steps is None else f"{steps:,} steps, {wall:.1f} s"
+        table.add_row(f"to {t} mm", reached)
+    table.add_row("env steps / wall time", f"{result.env_steps:,} / {result.wall_s:.1f} s")
+    table.add_row("clipped actions / pressures", f"{result.clipping['action']:.2%} / {result.clipping['pressure']:.2%}")
+    table.add_row("ONNX vs torch max |diff|", f"{result.onnx_max_abs_diff:.2e}")
+    table.add_row("checkpoint", str(result.checkpoint))
+    table.add_row("onnx", str(result.onnx))
+    console.print(table)
+    if args.json:
+        write_json(args.json, result.summary_json())
+        console.print(f"wrote {args.json}")
+    return 0
