@@ -21,6 +21,7 @@ closest tip found are returned with success=False, never a silent wrong answer.
 
 from __future__ import annotations
 
+import weakref
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -213,3 +214,47 @@ def solve_ik(
         x[rows], tip[rows] = x2[pick[improve]], tip2[pick[improve]]
         residual = (tip - targets).norm(dim=1)
     return IKResult(pressures=lo + x * span, tip=tip, residual=residual, success=residual < settings.tolerance)
+
+
+_TABLES: weakref.WeakKeyDictionary[object, dict[str, StartTable]] = weakref.WeakKeyDictionary()
+
+
+def level_inverse(
+    level: object, targets: np.ndarray, payload: np.ndarray, settings: IKSettings | None = None
+) -> IKResult:
+    """Bounded IK on any torch fidelity level (numpy in, numpy out), payload-aware where the level is.
+
+    A level with its own `inverse` (PCC) is asked directly; any other `TorchLevel` is inverted by `solve_ik` on its
+    `tip_position_torch` in float64, with a start table cached per level object.
+
+    Args:
+        level: a `TorchLevel` (or a level with `inverse(targets, payload) -> IKResult`).
+        targets: (B, 3) [m].
+        payload: (B,) [kg].
+        settings: IK settings (default `IKSettings()`).
+    """
+    if hasattr(level, "inverse"):
+        return level.inverse(targets, payload)
+    if not hasattr(level, "tip_position_torch"):
+        raise TypeError(f"level {getattr(level, 'name', level)!r} has neither inverse() nor tip_position_torch()")
+    settings = settings or IKSettings()
+    lower, upper = (torch.as_tensor(b, dtype=torch.float64) for b in level.spec.pressure_bounds)
+
+    def tip_fn(p: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
+        return level.tip_position_torch(p.float() if _is_float32(level) else p, m).double()
+
+    tables = _TABLES.setdefault(level, {})
+    key = repr(settings)
+    if key not in tables and settings.table_size > 0:
+        tables[key] = StartTable(tip_fn, lower, upper, settings)
+    t = torch.as_tensor(np.asarray(targets, dtype=float))
+    m = torch.as_tensor(np.asarray(payload, dtype=float))
+    return solve_ik(tip_fn, t, m, lower, upper, settings, table=tables.get(key)).numpy()
+
+
+def _is_float32(level: object) -> bool:
+    params = getattr(level, "parameters", None)
+    if params is None:
+        return False
+    first = next(iter(params()), None)
+    return first is not None and first.dtype == torch.float32
