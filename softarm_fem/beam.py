@@ -81,6 +81,8 @@ class StaticSolverSettings:
     relative_tolerance: float = 1e-9  # [-] Newton relative tolerance (DESIGN.md: 1e-10 fails large models)
     absolute_tolerance: float = 1e-10  # [N] Newton absolute tolerance on the residual (round-off floor of the
     # numerical Jacobian; 1e-12 makes Newton wander in the noise when the loads are zero)
+    stiffness_residual_floor: float = 1e-13  # [-] absolute tolerance floor as a fraction of the largest EA or GA
+    # [N]: the residual of a converged state cannot drop below ~ round-off x axial stiffness (stiff ANCF cables)
     max_iterations: int = 25  # [-] Newton iterations per load step
     load_steps: int = 10  # [-] load steps of a cold solve (from the stress-free reference)
     max_refinements: int = 3  # [-] times a failed cold solve is retried with 4x as many load steps
@@ -406,6 +408,10 @@ class BeamChain:
         self._masses.append((node, mass))
 
     # ------------------------------------------------------------------------------------------- state access
+    def _absolute_tolerance(self) -> float:
+        stiff = max(max(sec.EA, sec.GA) for sec in self.sections)
+        return max(self.settings.absolute_tolerance, self.settings.stiffness_residual_floor * stiff)
+
     def _assemble(self) -> None:
         if self._assembled:
             return
@@ -422,11 +428,12 @@ class BeamChain:
         ss.staticSolver.newton.useModifiedNewton = bool(modified)
         ss.staticSolver.verboseMode = 0
         ss.staticSolver.newton.relativeTolerance = s.relative_tolerance
-        ss.staticSolver.newton.absoluteTolerance = s.absolute_tolerance
+        ss.staticSolver.newton.absoluteTolerance = self._absolute_tolerance()
         ss.staticSolver.newton.maxIterations = s.max_iterations
         ss.staticSolver.newton.numericalDifferentiation.forODE2 = s.numerical_jacobian
         ss.staticSolver.numberOfLoadSteps = int(load_steps)
         ss.staticSolver.adaptiveStep = bool(adaptive)
+        ss.staticSolver.minimumStepSize = 1e-3  # at most ~1000 sub-steps: fail instead of crawling forever
         ss.displayComputationTime = False
         ss.displayStatistics = False
         return ss
@@ -669,7 +676,7 @@ class BeamChain:
         ss.timeIntegration.endTime = n_steps * step_size
         ss.timeIntegration.verboseMode = 0
         ss.timeIntegration.newton.relativeTolerance = max(self.settings.relative_tolerance, 1e-8)
-        ss.timeIntegration.newton.absoluteTolerance = self.settings.absolute_tolerance
+        ss.timeIntegration.newton.absoluteTolerance = self._absolute_tolerance()
         ss.timeIntegration.newton.numericalDifferentiation.forODE2 = self.settings.numerical_jacobian
         ss.timeIntegration.generalizedAlpha.spectralRadius = spectral_radius
         ss.timeIntegration.generalizedAlpha.computeInitialAccelerations = True
@@ -718,10 +725,9 @@ class BeamChain:
         sd.SetSystemState(systemStateList=state, configuration=exu.ConfigurationType.Initial)
         ss = self._simulation_settings(1, False)
         values, _ = exu.solver.ComputeODE2Eigenvalues(self.mbs, ss, useSparseSolver=False, convert2Frequencies=False)
+        # the constraints (clamp, Euler-parameter norms) are projected out by Exudyn's SVD nullspace, so no
+        # spurious zero eigenvalues remain; abs() guards round-off of the lowest values
         values = np.sort(np.abs(np.asarray(values, dtype=float)))
-        # the SVD projection leaves numerically zero values for the constrained directions on some systems
-        scale = max(values.max(), 1.0)
-        values = values[values > 1e-10 * scale]
         if len(values) < count:
             raise RuntimeError(f"only {len(values)} eigenvalues available, {count} requested")
         return np.sqrt(values[:count]) / (2.0 * math.pi)

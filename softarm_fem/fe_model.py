@@ -59,6 +59,7 @@ class FESettings:
     payload: bool = True  # apply the payload (and the spec's tip mass) at the tip
     connector: bool = True  # the connector's mass (its geometry is always there)
     tangent_modulus: str = "actuated"  # "actuated" (at the chambers' stretch) or "rest" (4 mu)
+    shear_stiffness_factor: float = 1.0  # [-] scales GA (1e3: effectively unshearable, to compare with ANCF)
     connector_stiffness_factor: float = 1e3  # [-] connector stiffness / solid-section stiffness ("rigid")
     relative_tolerance: float = 1e-9  # [-] Newton relative tolerance
     max_iterations: int = 25  # [-] Newton iterations per load step
@@ -80,6 +81,8 @@ class FESettings:
             raise ValueError(f"FESettings.max_refinements = {self.max_refinements} must be an integer in [0, 10]")
         if not (1e-14 <= self.relative_tolerance <= 1e-3):
             raise ValueError(f"FESettings.relative_tolerance = {self.relative_tolerance} is outside [1e-14, 1e-3]")
+        if not (1e-3 <= self.shear_stiffness_factor <= 1e6):
+            raise ValueError(f"FESettings.shear_stiffness_factor = {self.shear_stiffness_factor} not in [1e-3, 1e6]")
         if not (1.0 <= self.connector_stiffness_factor <= 1e6):
             raise ValueError(
                 f"FESettings.connector_stiffness_factor = {self.connector_stiffness_factor} not in [1, 1e6]"
@@ -180,9 +183,10 @@ class ArmFEModel:
                 factor = float(np.mean(ms * (1.0 + 3.0 * lam**-4)) / 4.0)
             else:
                 factor = float(np.mean(ms))
-            per_part[f"arc_{j + 1}"] = _beam_section(active, factor, 1.0, damping_time)
+            shear = s.shear_stiffness_factor
+            per_part[f"arc_{j + 1}"] = _beam_section(active, factor, shear, damping_time)
             for name in (f"base_{j + 1}", f"cap_{j + 1}"):
-                per_part[name] = _beam_section(passive, 1.0, 1.0, damping_time)
+                per_part[name] = _beam_section(passive, 1.0, shear, damping_time)
         passive0 = self._passive[0]
         length = spec.connector.length
         mass = spec.connector.mass if s.connector else 0.0
@@ -363,12 +367,12 @@ class ArmFEModel:
 
 
 def _beam_section(props, modulus_factor: float, shear_factor: float, damping_time: float) -> BeamSection:
-    """`BeamSection` from `sections.SectionProperties`, axial/bending scaled by `modulus_factor`."""
+    """`BeamSection` from `sections.SectionProperties`: EA, EI scaled by `modulus_factor`, GA by `shear_factor`."""
     return BeamSection(
         EA=modulus_factor * props.EA,
         GA=shear_factor * props.GA,
         EI=modulus_factor * props.EI,
-        GJ=shear_factor * props.GJ,
+        GJ=props.GJ,
         mass_per_length=props.mass_per_length,
         rotary_inertia_per_length=props.mass_per_length * props.second_moment / props.area,
         damping_time=damping_time,

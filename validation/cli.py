@@ -7,7 +7,7 @@ import importlib
 import sys
 from collections.abc import Sequence
 
-COMMAND_MODULES = ["info", "ik", "workspace", "bench", "validate", "calibrate"]
+COMMAND_MODULES = ["info", "ik", "workspace", "bench", "validate", "calibrate", "verify"]
 """Subcommand modules under `validation.commands`, in the order `softarm --help` lists them."""
 
 

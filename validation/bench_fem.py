@@ -1,0 +1,38 @@
+"""`softarm bench` entries of the FE ground truth: warm and cold static solve times on the default arm."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from softarm_fem import default_arm
+from softarm_fem.fe_model import ArmFEModel, FESettings
+
+
+def trajectory_pressures(points: int, spec=None) -> np.ndarray:
+    """A closed, trajectory-like pressure sequence (points, 6) [Pa]: the bending plane of both modules turns once
+    around the axis (module 1 at 60 kPa mean, module 2 at 48 kPa), moving the tip on a loop ~100 mm off axis."""
+    spec = spec or default_arm()
+    th = np.linspace(0.0, 2.0 * np.pi, points, endpoint=False)
+    one = np.stack([0.5 * (1.0 + np.cos(th - 2.0 * np.pi * k / 3.0)) for k in range(3)], axis=1)
+    upper = spec.pressure_bounds[1]
+    p = np.concatenate([0.6 * one, 0.48 * one], axis=1) * upper
+    return p
+
+
+def bench_fem(quick: bool) -> dict[str, float]:
+    """Median FE static solve time [ms] on the default mesh, 300 g payload, gravity on.
+
+    warm: each pressure set of the sequence re-solved in place from the previous one (no rebuild);
+    cold: the same sets solved from the stress-free reference with the cold load stepping.
+    """
+    spec = default_arm()
+    points = 24 if quick else 100
+    p = trajectory_pressures(points, spec)
+    model = ArmFEModel(spec, FESettings())
+    model.solve(p[-1], 0.3)  # start on the loop
+    warm = [s.time_s for s in model.solve_sequence(p, np.full(points, 0.3))]  # type: ignore[union-attr]
+    cold = []
+    for k in range(0, points, 4 if quick else 5):
+        model.reset()
+        cold.append(model.solve(p[k], 0.3).time_s)
+    return {"fem_solve_ms_warm": float(np.median(warm)) * 1e3, "fem_solve_ms_cold": float(np.median(cold)) * 1e3}

@@ -1,0 +1,105 @@
+"""`softarm verify`: the FE ground truth against published and analytic references (issue 3)."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+
+from ..io import write_json
+from ..verification import VerificationReport, run_verification
+from ._common import add_arm_option, add_json_option, arm_from_args, console, table
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("verify", help="verify the FE model against published benchmarks (exit 1 if any fails)")
+    p.add_argument("--quick", action="store_true", help="a subset that runs in under a minute")
+    p.add_argument("--plot", metavar="PNG", default=None, help="write the mesh-convergence plot to PNG")
+    add_arm_option(p)
+    add_json_option(p)
+    p.set_defaults(func=run)
+
+
+def _fmt(x: float | None) -> str:
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "-"
+    return f"{x:.6g}"
+
+
+def run(args: argparse.Namespace) -> int:
+    out = console()
+    spec = arm_from_args(args)
+    report = run_verification(
+        quick=args.quick, spec=spec, progress=lambda name: print(f"verify: {name} ...", file=sys.stderr)
+    )
+    t = table(
+        f"FE verification ({'quick' if args.quick else 'full'}, {report.elapsed_s:.0f} s)",
+        ["case", "quantity", "reference", "computed", "error", "tolerance", "pass"],
+        right=["reference", "computed", "error", "tolerance"],
+    )
+    for c in report.cases:
+        t.add_row(
+            c.name,
+            c.quantity,
+            _fmt(c.reference),
+            _fmt(c.computed),
+            _fmt(c.abs_error),
+            _fmt(c.tolerance) if c.tolerance is not None else "info",
+            "yes" if c.passed else "NO",
+        )
+    out.print(t)
+    mc = report.mesh_convergence
+    if mc is not None:
+        m = table(
+            f"Mesh convergence, tip deflection at the 100 mm pose, {mc.payload_kg * 1e3:g} g",
+            ["elements/segment", "deflection [mm]"],
+            right=["elements/segment", "deflection [mm]"],
+        )
+        for n, d in zip(mc.elements_per_segment, mc.deflection_mm, strict=True):
+            m.add_row(str(n), f"{d:.5f}")
+        out.print(m)
+        out.print(
+            f"observed order {mc.observed_order:.2f}, GCI at the default mesh (N = {mc.default_elements}) "
+            f"{mc.gci_percent:.4f} %"
+        )
+    failed = [c for c in report.cases if not c.passed]
+    out.print(f"{len(report.cases) - len(failed)} of {len(report.cases)} cases passed")
+    if args.json:
+        write_json(args.json, report.to_dict())
+    if args.plot and mc is not None:
+        plot_convergence(report, args.plot)
+    return 0 if report.passed else 1
+
+
+def plot_convergence(report: VerificationReport, path: str) -> None:
+    """Deflection error vs elements per segment (log-log) against the finest mesh, with an order-2 guide."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError as exc:  # pragma: no cover - matplotlib is a dependency
+        raise ImportError("the convergence plot needs matplotlib: pip install matplotlib") from exc
+    import numpy as np
+
+    from ..io import write_atomic
+
+    mc = report.mesh_convergence
+    assert mc is not None
+    n = np.asarray(mc.elements_per_segment, dtype=float)
+    d = np.asarray(mc.deflection_mm)
+    err = np.abs(d[:-1] - d[-1])
+    fig, ax = plt.subplots(figsize=(5, 4))
+    ax.loglog(n[:-1], err, "o-", label=f"|f_N - f_{int(n[-1])}|")
+    ax.loglog(n[:-1], err[0] * (n[0] / n[:-1]) ** 2, "k--", label="order 2")
+    ax.set_xlabel("elements per active segment")
+    ax.set_ylabel("tip deflection difference [mm]")
+    ax.set_title(f"FE mesh convergence (p = {mc.observed_order:.2f}, GCI = {mc.gci_percent:.3f} %)")
+    ax.legend()
+    fig.tight_layout()
+    import io
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=120)
+    plt.close(fig)
+    write_atomic(path, buf.getvalue())
