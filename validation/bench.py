@@ -50,3 +50,7 @@ def bench_pcc(quick: bool) -> dict[str, float]:
 
 BENCHMARKS: list[Callable[[bool], dict[str, float]]] = [bench_pcc]
 """Every benchmark `softarm bench` runs, in order."""
+
+from .bench_fem import bench_fem  # noqa: E402 (the FE level registers its entry, issue 3)
+
+BENCHMARKS.append(bench_fem)
