@@ -73,8 +73,17 @@ class IKResult:
         return IKResult(*(conv(v) for v in (self.pressures, self.tip, self.residual, self.success)))
 
 
+def tip_jacobian(tip_fn: TipFunction, p: torch.Tensor, payload: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Tip (N, 3) [m] and its Jacobian d tip / d p (N, 3, 6) [m/Pa] at pressures p (N, 6) [Pa].
+
+    Three reverse passes (one per tip coordinate; the samples are independent, so each pass gives a whole row
+    block). Works inside `torch.inference_mode` callers too: it leaves inference mode for the autograd passes.
+    """
+    with torch.inference_mode(False):
+        return _jacobian(tip_fn, p.clone(), payload.clone())
+
+
 def _jacobian(tip_fn: TipFunction, p: torch.Tensor, payload: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """Tip (N, 3) and its Jacobian (N, 3, 6) with respect to p (N, 6): three reverse passes (samples independent)."""
     with torch.enable_grad():
         p = p.detach().requires_grad_(True)
         tip = tip_fn(p, payload)

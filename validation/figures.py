@@ -110,3 +110,36 @@ def plot_backbones(
         ax.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=7)
     return save_figure(fig, path)
+
+
+def plot_policy_tracking(report, trajectory: str, path: str | Path) -> Path:  # noqa: ANN001 (EvaluationReport)
+    """Targets vs final tips of every controller on every plant (xy and xz), one column per payload (Figs. 6-7)."""
+    from .trajectories import trajectory as points_of
+
+    plt = pyplot()
+    keys = [k for k in report.tips if k[2] == trajectory]
+    payloads = sorted({k[3] for k in keys})
+    plants = list(dict.fromkeys(k[1] for k in keys))
+    controllers = list(dict.fromkeys(k[0] for k in keys))
+    tgt = to_mm(points_of(trajectory))
+    fig, axes = plt.subplots(
+        2 * len(plants),
+        len(payloads),
+        figsize=(3.4 * len(payloads), 3.0 * 2 * len(plants)),
+        constrained_layout=True,
+        squeeze=False,
+    )
+    for i, plant in enumerate(plants):
+        for j, m in enumerate(payloads):
+            for k, (a, b, view) in enumerate(((0, 1, "xy"), (0, 2, "xz"))):
+                ax = axes[2 * i + k, j]
+                ax.plot(tgt[:, a], tgt[:, b], "k-", lw=1.0, label="target")
+                for c, controller in enumerate(controllers):
+                    tip = to_mm(report.tips[(controller, plant, trajectory, m)])
+                    ax.plot(tip[:, a], tip[:, b], ".", color=f"C{c}", ms=3, label=controller)
+                ax.set_title(f"{plant}, {to_g(m):g} g ({view})", fontsize=9)
+                ax.tick_params(labelsize=7)
+                ax.set_aspect("equal", adjustable="datalim")
+    axes[0, 0].legend(fontsize=6)
+    fig.suptitle(f"{trajectory}: final tips after one episode per point")
+    return save_figure(fig, path)

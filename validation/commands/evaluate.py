@@ -1,0 +1,112 @@
+"""`softarm evaluate`: the paper's Table 1 on the reduced model and the FE ground truth, with the sim-to-sim gap."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+from ..evaluation import CONTROLLERS, PAPER_TABLE1_MM, PLANTS, EvaluationConfig, EvaluationReport, evaluate_controllers
+from ..fidelity import payloads_from_grams
+from ..io import package_versions, write_json
+from ._common import add_arm_option, add_json_option, arm_from_args, console, parse_list, table
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("evaluate", help="track the test trajectories with every controller on reduced and FE plants")
+    p.add_argument(
+        "--policy",
+        metavar="DIR",
+        action="append",
+        default=[],
+        help="a policy directory from softarm train (repeat for RRL and RL; its prior names it)",
+    )
+    p.add_argument("--reduced", metavar="PATH", default=None, help="reduced-model artifact (softarm calibrate)")
+    p.add_argument("--plants", default=",".join(PLANTS), help=f"comma-separated among {', '.join(PLANTS)}")
+    p.add_argument("--payloads", default="0,100,200,300", help="payloads in grams (default 0,100,200,300)")
+    p.add_argument("--trajectories", default="circle,viviani", help="comma-separated (default circle,viviani)")
+    p.add_argument("--jacobian", default="pcc", choices=("pcc", "reduced"), help="Jacobian of the closed-loop baseline")
+    p.add_argument("--plots", metavar="DIR", default=None, help="write tracking figures (PNG) into DIR")
+    add_arm_option(p)
+    add_json_option(p)
+    p.set_defaults(func=run)
+
+
+def load_policies(dirs: list[str], spec) -> dict:  # noqa: ANN001
+    """{"rrl": policy, "rl": policy} from policy directories, named by the prior each was trained with."""
+    from training import load_policy
+
+    out = {}
+    for d in dirs:
+        pol = load_policy(d, spec)
+        name = "rrl" if pol.prior == "ik" else "rl"
+        if name in out:
+            raise ValueError(f"two {name.upper()} policies given ({out[name].directory} and {d}); pass one of each")
+        out[name] = pol
+    return out
+
+
+def run(args: argparse.Namespace) -> int:
+    spec = arm_from_args(args)
+    plants = tuple(s.strip() for s in args.plants.split(",") if s.strip())
+    config = EvaluationConfig(
+        trajectories=tuple(s.strip() for s in args.trajectories.split(",") if s.strip()),
+        payloads=payloads_from_grams(parse_list(args.payloads, "--payloads")),
+        plants=plants,
+        jacobian_model=args.jacobian,
+    )
+    policies = load_policies(args.policy, spec)
+    reduced = None
+    if args.reduced:
+        from fidelity_levels.reduced import ReducedModel
+
+        reduced = ReducedModel.load(args.reduced, spec)
+    out = console()
+    t0 = time.perf_counter()
+    with out.status("evaluating ...") as status:
+        report = evaluate_controllers(
+            spec, policies, reduced, config, progress=lambda m: status.update(f"evaluating: {m}")
+        )
+    wall = time.perf_counter() - t0
+    print_table1(report, out)
+    out.print(f"{wall:.1f} s on this machine")
+    if args.plots:
+        from ..figures import plot_policy_tracking
+
+        for traj in config.trajectories:
+            path = plot_policy_tracking(report, traj, Path(args.plots) / f"tracking_{traj}.png")
+            out.print(f"wrote {path}")
+    if args.json:
+        write_json(args.json, {**report.to_dict(), "wall_s": wall, "versions": package_versions()})
+    return 0
+
+
+def print_table1(report: EvaluationReport, out) -> None:  # noqa: ANN001
+    """Table 1 shaped like the paper's: MAE [mm] per payload, one column per trajectory x controller x plant."""
+    trajs = list(dict.fromkeys(r.trajectory for r in report.rows))
+    plants = list(dict.fromkeys(r.plant for r in report.rows))
+    controllers = [c for c in CONTROLLERS if any(r.controller == c for r in report.rows)]
+    for traj in trajs:
+        cols = ["payload [g]"] + [f"{c} on {p}" for c in controllers for p in plants] + ["paper RL / RRL / IK"]
+        tab = table(f"{traj}: tracking MAE [mm] (max in brackets)", cols)
+        for g in sorted({r.payload_g for r in report.rows if r.trajectory == traj}):
+            cells = []
+            for c in controllers:
+                for p in plants:
+                    r = next(
+                        r for r in report.rows if (r.trajectory, r.payload_g, r.controller, r.plant) == (traj, g, c, p)
+                    )
+                    cells.append(f"{r.mae_mm:.2f} ({r.max_mm:.1f})")
+            paper = " / ".join(
+                f"{PAPER_TABLE1_MM.get((traj, c), {}).get(int(round(g)), float('nan')):.1f}"
+                for c in ("rl", "rrl", "ik_open_loop")
+            )
+            tab.add_row(f"{g:g}", *cells, paper)
+        out.print(tab)
+    if report.gap:
+        tab = table(
+            "sim-to-sim gap: MAE on fem - MAE on reduced [mm]", ["policy", "trajectory", "payload [g]", "gap [mm]"]
+        )
+        for gr in report.gap:
+            tab.add_row(gr.policy, gr.trajectory, f"{gr.payload_g:g}", f"{gr.gap_mm:+.2f}")
+        out.print(tab)
