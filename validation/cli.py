@@ -7,7 +7,7 @@ import importlib
 import sys
 from collections.abc import Sequence
 
-COMMAND_MODULES = ["info", "ik", "workspace", "bench", "validate", "calibrate", "verify"]
+COMMAND_MODULES = ["info", "ik", "workspace", "verify", "validate", "calibrate", "train", "evaluate", "bench"]
 """Subcommand modules under `validation.commands`, in the order `softarm --help` lists them."""
 
 
