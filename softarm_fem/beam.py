@@ -395,13 +395,13 @@ class BeamChain:
             j = mass * 1e-6
             body = mbs.AddObject(
                 ei.ObjectRigidBody(
-                    physicsMass=mass,
-                    physicsInertia=[j, j, j, 0.0, 0.0, 0.0],
+                    mass=mass,
+                    inertia=[j, j, j, 0.0, 0.0, 0.0],
                     nodeNumber=self._nodes[node],
                 )
             )
         else:
-            body = mbs.AddObject(ei.ObjectMassPoint(physicsMass=mass, nodeNumber=self._nodes[node]))
+            body = mbs.AddObject(ei.ObjectMassPoint(mass=mass, nodeNumber=self._nodes[node]))
         if np.any(self.gravity != 0.0):
             marker = mbs.AddMarker(ei.MarkerBodyMass(bodyNumber=body))
             mbs.AddLoad(ei.LoadMassProportional(markerNumber=marker, loadVector=list(self.gravity)))
@@ -434,8 +434,6 @@ class BeamChain:
         ss.staticSolver.numberOfLoadSteps = int(load_steps)
         ss.staticSolver.adaptiveStep = bool(adaptive)
         ss.staticSolver.minimumStepSize = 1e-3  # at most ~1000 sub-steps: fail instead of crawling forever
-        ss.displayComputationTime = False
-        ss.displayStatistics = False
         return ss
 
     def node_state(self) -> tuple[np.ndarray, np.ndarray]:
@@ -690,7 +688,7 @@ class BeamChain:
             times.append(t)
             return True
 
-        record(self.mbs, 0.0)
+        # Exudyn calls the post-step function for the initial state too (t = 0)
         solver = exu.MainSolverImplicitSecondOrder()
 
         # record after each accepted step through the solver's step loop

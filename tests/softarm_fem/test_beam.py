@@ -1,0 +1,141 @@
+"""Tests of the generic Exudyn beam chain (`softarm_fem.beam`): solver behaviour and physics checks."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from softarm_fem.beam import (
+    BeamChain,
+    BeamSection,
+    SolverNotConvergedError,
+    StaticSolverSettings,
+    arc_lengths,
+    euler_parameters,
+    rotation_from_euler_parameters,
+)
+
+
+def straight(n: int, length: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    pos = np.zeros((n + 1, 3))
+    pos[:, 0] = np.linspace(0.0, length, n + 1)
+    return pos, np.repeat(np.eye(3)[None], n + 1, axis=0)
+
+
+def arc(n: int, kappa: float, length: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """Planar arc in the x-y plane starting along +x."""
+    s = np.linspace(0.0, length, n + 1)
+    a = kappa * s
+    pos = np.stack([np.sin(a) / kappa, (1 - np.cos(a)) / kappa, 0 * s], axis=1)
+    rot = np.array([[[math.cos(t), -math.sin(t), 0], [math.sin(t), math.cos(t), 0], [0, 0, 1.0]] for t in a])
+    return pos, rot
+
+
+SECTION = BeamSection(EA=1e4, GA=1e4, EI=1.0, GJ=1.0, mass_per_length=1.0)
+
+
+def test_euler_parameters_round_trip():
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+        q *= np.sign(np.linalg.det(q))
+        assert np.allclose(rotation_from_euler_parameters(euler_parameters(q)), q, atol=1e-12)
+
+
+def test_arc_lengths_exact_for_circle():
+    pos, rot = arc(5, kappa=2.0, length=1.3)
+    assert np.allclose(arc_lengths(pos, rot), 1.3 / 5, rtol=1e-12)
+
+
+@pytest.mark.parametrize("formulation", ["ge_beam", "ancf_cable"])
+def test_curved_reference_is_stress_free(formulation):
+    pos, rot = arc(8, kappa=1.5)
+    chain = BeamChain(pos, rot, SECTION, formulation)
+    res = chain.solve_static()
+    # no load: the curved reference must stay where it is (Newton round-off only)
+    assert np.max(np.abs(res.positions - pos)) < 1e-10
+
+
+def test_warm_resolve_after_moving_reference_equals_cold_build():
+    pos0, rot0 = arc(8, kappa=0.5)
+    chain = BeamChain(pos0, rot0, SECTION, gravity=(0.0, 0.0, -2.0))
+    chain.add_force(-1, [0.0, -3.0, 0.0])
+    chain.solve_static()
+    pos1, rot1 = arc(8, kappa=0.55)
+    chain.set_reference(pos1, rot1)
+    warm = chain.solve_static()
+    fresh = BeamChain(pos1, rot1, SECTION, gravity=(0.0, 0.0, -2.0))
+    fresh.add_force(-1, [0.0, -3.0, 0.0])
+    cold = fresh.solve_static(warm=False)
+    assert warm.warm and not cold.warm
+    # both converged to the Newton tolerance (1e-9 relative) on ~0.5 displacements
+    assert np.max(np.abs(warm.positions - cold.positions)) < 1e-7
+
+
+def test_set_sections_equals_rebuild():
+    pos, rot = straight(8)
+    chain = BeamChain(pos, rot, SECTION)
+    load = chain.add_force(-1, [0.0, 0.0, -2.0])
+    chain.solve_static()
+    stiffer = BeamSection(EA=1e4, GA=1e4, EI=2.0, GJ=1.0, mass_per_length=1.0)
+    chain.set_sections(stiffer)
+    chain.set_load(load, [0.0, 0.0, -4.0])
+    # doubling EI and the load: same shape (the elastica depends on P L^2/EI only, up to extensibility)
+    res = chain.solve_static()
+    ref = BeamChain(pos, rot, SECTION)
+    ref.add_force(-1, [0.0, 0.0, -2.0])
+    assert np.max(np.abs(res.positions - ref.solve_static().positions)) < 2e-4  # extension P/EA differs by 2e-4
+
+
+def test_non_convergence_raises_with_residual_and_recovers():
+    pos, rot = straight(8)
+    budget = StaticSolverSettings(load_steps=1, max_refinements=0, adaptive_step=False, max_iterations=3)
+    chain = BeamChain(pos, rot, SECTION, settings=budget)
+    load = chain.add_force(-1, [0.0, 0.0, 0.0])
+    chain.solve_static()
+    chain.set_load(load, [0.0, 0.0, -1e4])  # k = 1e4 in one step with 3 Newton iterations
+    with pytest.raises(SolverNotConvergedError) as info:
+        chain.solve_static(warm=False)
+    assert info.value.iterations >= 1 and info.value.attempts == 1
+    assert not (info.value.residual < 1e-9)  # a residual (or NaN for divergence) above the tolerance is reported
+    assert "residual reached" in str(info.value)
+    chain.set_load(load, [0.0, 0.0, -1e-3])  # a harmless load converges again from the restored state
+    res = chain.solve_static()
+    assert abs(-res.tip[2] - 1e-3 / 3) < 1e-5
+
+
+def test_bad_input_is_rejected():
+    pos, rot = straight(4)
+    with pytest.raises(ValueError, match="formulation"):
+        BeamChain(pos, rot, SECTION, formulation="beam2d")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="shape"):
+        BeamChain(pos[:, :2], rot, SECTION)
+    with pytest.raises(ValueError, match="EI"):
+        BeamChain(pos, rot, BeamSection(EA=1.0, GA=1.0, EI=-1.0, GJ=1.0, mass_per_length=0.0))
+    with pytest.raises(ValueError, match="gravity"):
+        BeamChain(pos, rot, SECTION, gravity=(0.0, float("nan"), 0.0))
+    chain = BeamChain(pos, rot, SECTION, formulation="ancf_cable")
+    with pytest.raises(ValueError, match="ge_beam"):
+        chain.add_moment(-1, [0.0, 0.0, 1.0])
+    with pytest.raises(ValueError, match="node index"):
+        chain.add_force(7, [0.0, 0.0, 1.0])
+
+
+def test_dynamic_period_matches_first_eigenfrequency():
+    # cantilever released from its straight reference under gravity: it oscillates about the static sag with the
+    # first bending frequency (small amplitude: linear regime)
+    pos, rot = straight(8)
+    sec = BeamSection(EA=1e4, GA=1e4, EI=1.0, GJ=1.0, mass_per_length=1.0, rotary_inertia_per_length=1e-5)
+    chain = BeamChain(pos, rot, sec, gravity=(0.0, 0.0, -0.01))
+    f1 = float(chain.eigenfrequencies(1)[0])
+    period = 1.0 / f1
+    res = chain.run_dynamic(2.0 * period, period / 200.0, from_rest=True)
+    z = res.positions[:, 0, 2]
+    zc = z - 0.5 * (z.max() + z.min())
+    crossings = res.time[1:][np.diff(np.sign(zc)) != 0]
+    measured = 2.0 * float(np.mean(np.diff(crossings)))
+    # generalized-alpha (rho = 0.8) at 200 steps per period: period error < 0.1 %; the N = 8 mesh's
+    # eigenfrequency itself is what we compare with, so 1 % covers the crossing-time sampling (0.5 % per step)
+    assert abs(measured - period) / period < 0.01

@@ -1,0 +1,139 @@
+"""Tests of the arm FE model (`softarm_fem.fe_model`) on the default arm."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from softarm_fem import default_arm
+from softarm_fem.beam import SolverNotConvergedError
+from softarm_fem.fe_model import ArmFEModel, FESettings
+from softarm_fem.kinematics import tip_position as pcc_tip
+
+SPEC = default_arm()
+POSE = np.array([54e3, 0.0, 0.0, 54e3, 0.0, 0.0])  # PCC tip ~100 mm off axis
+OUT_OF_PLANE = np.array([0.0, 80e3, 30e3, 150e3, 0.0, 20e3])
+
+
+@pytest.fixture(scope="module")
+def model() -> ArmFEModel:
+    return ArmFEModel(SPEC)
+
+
+@pytest.mark.parametrize("formulation", ["ge_beam", "ancf_cable"])
+def test_gravity_and_payload_off_reproduce_pcc(formulation):
+    m = ArmFEModel(SPEC, FESettings(formulation=formulation, gravity=False, payload=False))
+    rng = np.random.default_rng(3)
+    lower, upper = SPEC.pressure_bounds
+    p = rng.uniform(lower, upper, (4, 6))
+    fe = np.array([s.tip for s in m.solve_sequence(p, np.full(4, 0.3))])
+    # the reference is the PCC arc itself: only Newton round-off separates them (issue 3: < 0.01 mm)
+    assert np.max(np.linalg.norm(fe - pcc_tip(p, SPEC), axis=1)) < 1e-5
+
+
+def test_payload_switch_and_gravity_switch():
+    g_only = ArmFEModel(SPEC, FESettings(payload=False))
+    assert np.allclose(g_only.solve(POSE, 0.3).tip, g_only.solve(POSE, 0.0).tip, atol=1e-9)
+    p_only = ArmFEModel(SPEC, FESettings(gravity=False))
+    base = p_only.solve(POSE, 0.0).tip
+    assert np.allclose(base, pcc_tip(POSE[None], SPEC)[0], atol=1e-9)  # no gravity, no payload: PCC
+    loaded = p_only.solve(POSE, 0.3).tip
+    g = np.asarray(SPEC.mounting.gravity) / np.linalg.norm(SPEC.mounting.gravity)
+    d = loaded - base
+    assert np.linalg.norm(d) > 5e-3  # 300 g at ~100 mm offset deflects by centimetres on this soft arm
+    assert d @ g > 0  # the payload pulls the tip down along gravity (towards the hanging axis)
+
+
+def test_deflection_grows_with_payload(model):
+    pcc = pcc_tip(POSE[None], SPEC)[0]
+    dev = [np.linalg.norm(model.solve(POSE, m).tip - pcc) for m in (0.0, 0.1, 0.2, 0.3)]
+    assert np.all(np.diff(dev) > 0)
+    # DESIGN.md (Cosserat check, no passive sections/connector): 28..53 mm; the paper's IK error 33..46 mm
+    assert 0.015 < dev[0] < 0.06 and 0.03 < dev[-1] < 0.09
+
+
+def test_warm_sequence_equals_fresh_solves(model):
+    p = np.array([POSE, POSE * 1.1, OUT_OF_PLANE, POSE])
+    seq = model.solve_sequence(p, np.array([0.3, 0.3, 0.2, 0.0]))
+    for k, s in enumerate(seq):
+        fresh = ArmFEModel(SPEC).solve(p[k], [0.3, 0.3, 0.2, 0.0][k])
+        # both converged to 1e-9 relative on ~0.1 m: agree to well below a micrometre
+        assert np.linalg.norm(s.tip - fresh.tip) < 1e-7
+
+
+def test_backbone_output(model):
+    s = model.solve(OUT_OF_PLANE, 0.1)
+    assert s.positions.shape[0] == s.rotations.shape[0] == s.part.shape[0]
+    assert np.allclose(s.positions[0], SPEC.mounting.base_position)
+    assert np.allclose(s.positions[-1], s.tip)
+    # node frames are rotations whose local z is the tangent, as in the PCC backbone
+    r = s.rotations
+    assert np.allclose(np.einsum("kji,kjl->kil", r, r), np.eye(3), atol=1e-9)
+    chord = np.diff(s.positions, axis=0)
+    chord /= np.linalg.norm(chord, axis=1, keepdims=True)
+    assert np.min(np.einsum("ij,ij->i", chord, r[1:, :, 2])) > 0.98
+    assert s.iterations >= 1 and s.residual < 1e-6 and s.time_s > 0
+
+
+@pytest.mark.parametrize(
+    ("pressures", "payload", "message"),
+    [
+        (np.array([250e3, 0, 0, 0, 0, 0]), 0.1, r"250 kPa is outside \[0, 200\] kPa"),
+        (np.array([-1e3, 0, 0, 0, 0, 0]), 0.1, "kPa is outside"),
+        (np.array([np.nan, 0, 0, 0, 0, 0]), 0.1, "nan kPa"),
+        (np.zeros(6), -0.1, r"payload -0.1 kg .* is outside \[0, 5\] kg"),
+        (np.zeros(6), float("nan"), "payload nan kg"),
+        (np.zeros(5), 0.1, r"shape \(batch, 6\) \[Pa\]"),
+    ],
+)
+def test_bad_input_names_value_unit_and_range(model, pressures, payload, message):
+    with pytest.raises(ValueError, match=message):
+        model.solve(pressures, payload)
+
+
+def test_non_convergence_raises():
+    # an absurd payload (5 kg on a ~2.5 kg silicone arm at 100 mm offset) with a one-step budget
+    budget = FESettings(load_steps=1, max_refinements=0, max_iterations=4, warm_start=False)
+    m = ArmFEModel(SPEC, budget)
+    with pytest.raises(SolverNotConvergedError) as info:
+        m.solve(POSE, 5.0)
+    assert info.value.iterations > 0
+
+
+def test_settings_are_validated():
+    with pytest.raises(ValueError, match="formulation"):
+        ArmFEModel(SPEC, FESettings(formulation="shell"))
+    with pytest.raises(ValueError, match="elements_per_segment"):
+        ArmFEModel(SPEC, FESettings(elements_per_segment=0))
+
+
+def test_connector_is_rigid_and_its_mass_counts():
+    stiff = ArmFEModel(SPEC, FESettings(connector_stiffness_factor=1e4)).solve(POSE, 0.3).tip
+    default = ArmFEModel(SPEC).solve(POSE, 0.3).tip
+    # the connector's compliance share is ~ L_c/(factor L): 10x stiffer moves the tip by micrometres only
+    assert np.linalg.norm(stiff - default) < 1e-5
+    massless = ArmFEModel(SPEC, FESettings(connector=False)).solve(POSE, 0.3).tip
+    assert np.linalg.norm(massless - default) > 1e-4  # 30 g at mid-arm is visible
+
+
+def test_mounting_rotation_moves_the_arm_rigidly():
+    spec2 = replace(SPEC, mounting=replace(SPEC.mounting, base_position=(0.0, 0.0, 1.0)))
+    a = ArmFEModel(SPEC).solve(POSE, 0.2).tip
+    b = ArmFEModel(spec2).solve(POSE, 0.2).tip
+    assert np.allclose(b - a, [0.0, 0.0, 1.0], atol=1e-9)
+
+
+def test_step_response_settles_towards_static_and_eigenfrequencies():
+    m = ArmFEModel(SPEC)
+    f = m.eigenfrequencies(POSE, 0.3, count=2)
+    assert 0.3 < f[0] < 5.0 and abs(f[1] - f[0]) / f[0] < 0.05  # near-degenerate pair of first bending modes
+    res = m.step_response([(0.0, np.zeros(6)), (0.05, POSE)], 0.3, duration=0.6, step_size=5e-3)
+    assert res.positions.shape == (len(res.time), 1, 3)
+    assert np.all(np.diff(res.time) > 0) and res.time[-1] == pytest.approx(0.6, abs=1e-9)
+    static = m.solve(POSE, 0.3).tip
+    start = res.positions[0, 0]
+    # the tip starts at the straight equilibrium and swings towards (and past) the new static tip
+    swing = res.positions[:, 0] - start
+    assert np.max(swing @ (static - start)) / np.linalg.norm(static - start) ** 2 > 0.8
