@@ -151,28 +151,31 @@ def trajectory_ik(spec: ArmSpec) -> tuple[np.ndarray, list[str]]:
     return np.concatenate(pressures), names
 
 
-def physics_ik_anchors(spec: ArmSpec, payloads: tuple[float, ...]) -> tuple[np.ndarray, np.ndarray]:
+def physics_ik_anchors(spec: ArmSpec, payloads: tuple[float, ...], every: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """IK pressures of the trajectories on the nominal gravity-aware physics (no FE, no fit) at each payload.
 
     The nominal physics is fixed here (not the calibrated defaults), so the training design, and with it the
     dataset's identity, does not change when the reduced model's structure is tuned.
 
+    Args:
+        spec: the arm.
+        payloads: [kg] one IK solve per trajectory point and payload.
+        every: use every k-th trajectory point.
+
     Returns:
-        pressures (M, 6) [Pa] and the payload (M,) [kg] each set belongs to.
+        pressures (M, 6) [Pa] and the payload (M,) [kg] each set belongs to, payload-major.
     """
     from fidelity_levels.ik import IKSettings, solve_ik
 
-    nominal = ReducedModel(spec, ReducedConfig(points_per_arc=8, sag_iterations=8, residual=False))
-    targets = np.concatenate([fn() for fn in TRAJECTORIES.values()])
+    nominal = ReducedModel(spec, ReducedConfig(points_per_arc=6, sag_iterations=5, residual=False))
+    targets = np.concatenate([fn() for fn in TRAJECTORIES.values()])[::every]
     lower, upper = (torch.as_tensor(b) for b in spec.pressure_bounds)
-    out_p, out_m = [], []
-    settings = IKSettings(table_size=1024)
-    for m in payloads:
-        t = torch.as_tensor(targets)
-        res = solve_ik(nominal.physics_tip_torch, t, torch.full((len(t),), m, dtype=t.dtype), lower, upper, settings)
-        out_p.append(res.pressures.detach().numpy())
-        out_m.append(np.full(len(t), m))
-    return np.concatenate(out_p), np.concatenate(out_m)
+    # anchors only need to be near the right pressures: 0.1 mm and a few LM iterations from the middle of the box
+    settings = IKSettings(tolerance=1e-4, max_iterations=15, table_size=0, starts=(0.5,))
+    t = torch.as_tensor(np.tile(targets, (len(payloads), 1)))
+    m = torch.as_tensor(np.repeat(np.asarray(payloads, dtype=float), len(targets)))
+    res = solve_ik(nominal.physics_tip_torch, t, m, lower, upper, settings)
+    return res.pressures.detach().numpy(), m.numpy()
 
 
 def _errors(levels: dict[str, Any], data: SweepResult) -> dict[str, np.ndarray]:
@@ -228,13 +231,11 @@ def run_calibration(
     t_start = time.perf_counter()
     log("computing anchor pressure sets (PCC IK and nominal-physics IK of the test trajectories) ...")
     traj_p, traj_names = trajectory_ik(spec)
-    phys_p, phys_m = physics_ik_anchors(spec, cfg.eval_payloads)
-    n_traj = len(traj_p)
-    pick = np.arange(0, n_traj, cfg.anchor_every)
-    pick_phys = (np.arange(len(cfg.eval_payloads))[:, None] * n_traj + pick[None]).ravel()
-    anchors = np.concatenate([traj_p[pick], phys_p[pick_phys]])
-    anchor_payload = np.concatenate([np.full(len(pick), np.nan), phys_m[pick_phys]])
-    keep = np.arange(0, n_traj, cfg.trajectory_every)
+    phys_p, phys_m = physics_ik_anchors(spec, cfg.eval_payloads, cfg.anchor_every)
+    pick = np.arange(0, len(traj_p), cfg.anchor_every)
+    anchors = np.concatenate([traj_p[pick], phys_p])
+    anchor_payload = np.concatenate([np.full(len(pick), np.nan), phys_m])
+    keep = np.arange(0, len(traj_p), cfg.trajectory_every)
     traj_p, traj_names = traj_p[keep], [traj_names[k] for k in keep]
     train_design = SampleDesign(
         n_sobol=cfg.samples,

@@ -19,6 +19,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--workers", type=int, default=None, help="local FE worker processes (default: one per core)")
     p.add_argument("--holdout", type=int, default=d.holdout_pressure_sets, help="held-out pressure sets per payload")
     p.add_argument("--seed", type=int, default=d.seed, help="sample-design and fit seed")
+    p.add_argument("--anchor-every", type=int, default=d.anchor_every, help="anchor every k-th trajectory point")
+    p.add_argument("--trajectory-every", type=int, default=d.trajectory_every, help="evaluate every k-th point")
     p.add_argument("--steps", type=int, default=d.reduced.steps, help="Adam steps of the residual MLP")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     add_arm_option(p)
@@ -33,11 +35,16 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--samples {args.samples} is too small: at least 16 FE samples are needed")
     if args.workers is not None and args.workers < 1:
         raise ValueError(f"--workers {args.workers} must be >= 1")
+    for flag in ("anchor_every", "trajectory_every", "steps", "holdout"):
+        if getattr(args, flag) < 1:
+            raise ValueError(f"--{flag.replace('_', '-')} {getattr(args, flag)} must be >= 1")
     base = CalibrationConfig()
     cfg = dataclasses.replace(
         base,
         samples=args.samples,
         holdout_pressure_sets=args.holdout,
+        anchor_every=args.anchor_every,
+        trajectory_every=args.trajectory_every,
         seed=args.seed,
         reduced=dataclasses.replace(base.reduced, steps=args.steps, seed=args.seed),
     )
