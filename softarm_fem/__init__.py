@@ -1,5 +1,7 @@
 """The arm: its description, chamber mechanics, PCC geometry and the Exudyn FE model."""
 
+from .beam import BeamChain, BeamSection, SolverNotConvergedError
+from .fe_model import ArmFEModel, FESettings, FESolution
 from .sections import SectionProperties, section_properties
 from .spec import (
     ArmSpec,
@@ -14,12 +16,18 @@ from .spec import (
 )
 
 __all__ = [
+    "ArmFEModel",
     "ArmSpec",
+    "BeamChain",
+    "BeamSection",
     "ConnectorSpec",
+    "FESettings",
+    "FESolution",
     "MaterialSpec",
     "MountingSpec",
     "SectionProperties",
     "SegmentSpec",
+    "SolverNotConvergedError",
     "arm_from_dict",
     "default_arm",
     "load_arm",

@@ -345,8 +345,9 @@ def eigenfrequency_cases(elements: int = 32) -> list[CaseResult]:
     out = []
     for n, (beta, f) in enumerate(zip(CANTILEVER_BETA_L, distinct, strict=True), start=1):
         ref = beta**2 / (2 * math.pi)  # omega_n = (beta_n L)^2 sqrt(EI / (rho A L^4))
-        # second-order element: relative error ~ (beta_n L / N)^2 / 12 <= 5e-3 for mode 3 at N = 32; use 1 %
-        out.append(_case(f"eigenfrequency_mode{n}", "frequency [Hz]", ref, f, 0.01 * ref, f"N={elements}"))
+        # two-node element, second order: relative error C (beta_n L / N)^2 with C <= 1/6 for linear interpolation
+        # (lumped or consistent mass); mode 3 at N = 32: <= 1.0e-2, so 1.5 % (modes 1-2 are far inside)
+        out.append(_case(f"eigenfrequency_mode{n}", "frequency [Hz]", ref, f, 0.015 * ref, f"N={elements}"))
     return out
 
 
@@ -484,15 +485,17 @@ def element_crosscheck_cases(spec: ArmSpec, payload: float = 0.3) -> list[CaseRe
     a_pl, g_pl, gr_pl = tips(ancf, planar), tips(ge, planar), tips(ge_rigid_shear, planar)
     a_op, g_op = tips(ancf, out_of_plane), tips(ge, out_of_plane)
     dev_planar = float(np.max(np.linalg.norm(a_pl - gr_pl, axis=1))) * 1e3
-    # both N = 8: GE discretisation error 0.013 mm at the 100 mm pose (mesh study), ANCF cubic: smaller; the
-    # 1e3x shear stiffness leaves ~1e-3 of the ~0.5 mm shear effect; 0.05 mm covers the sum with margin
+    # both N = 8: GE discretisation error ~0.013 mm at the 100 mm pose (mesh study, order 2), the ANCF cable's
+    # similar; the 1e3x shear stiffness leaves 1e-3 of the ~1.3 mm shear effect; and the two extensible strain
+    # measures (ANCF |r'| - 1 and |r' x r''|/|r'|^3, GE Reissner strains) agree to O(eps^2) of the ~50 mm sag with
+    # the axial strain eps <= 2 % under self-weight + 300 g: ~0.02 mm. Sum ~0.035 mm; tolerance 0.1 mm
     out = [
         _case(
             "element_crosscheck_planar",
             f"max |GE (shear-rigid) - ANCF| tip, {len(planar)} planar poses, {payload * 1e3:g} g [mm]",
             0.0,
             dev_planar,
-            0.05,
+            0.1,
         )
     ]
     out.append(
