@@ -89,7 +89,8 @@ class StaticSolverSettings:
     adaptive_step: bool = True  # let Exudyn shrink a load step that fails (within one attempt)
     numerical_jacobian: bool = True  # DESIGN.md: the GE beam's analytic Jacobian stalls Newton for stiff EA
     warm_start: bool = True  # re-solve from the previous displacement with one load step before going cold
-    warm_predictor: str = "local"  # "displacement" (raw increment), "world" or "local" (rotation transported)
+    warm_predictor: str = "secant"  # "displacement" (raw increment), "world"/"local" (rotation transported), or
+    # "secant": "local" plus a linear extrapolation of the deformation along the last reference step (sequences)
     modified_newton_warm: bool = False  # warm attempts reuse the Jacobian (modified Newton); measured no faster
 
 
@@ -159,6 +160,35 @@ def euler_parameters(rotation: np.ndarray) -> np.ndarray:
     return q if q[0] >= 0 else -q
 
 
+def euler_parameters_batch(rotations: np.ndarray) -> np.ndarray:
+    """Vectorised `euler_parameters`: rotation matrices (K, 3, 3) -> unit quaternions (K, 4), e0 >= 0."""
+    r = np.asarray(rotations, dtype=float)
+    tr = np.trace(r, axis1=1, axis2=2)
+    d = np.stack([tr, r[:, 0, 0], r[:, 1, 1], r[:, 2, 2]], axis=1)
+    k = np.argmax(d, axis=1)
+    q = np.empty((len(r), 4))
+    w = np.stack([r[:, 2, 1] - r[:, 1, 2], r[:, 0, 2] - r[:, 2, 0], r[:, 1, 0] - r[:, 0, 1]], axis=1)
+    s01, s02, s12 = r[:, 0, 1] + r[:, 1, 0], r[:, 0, 2] + r[:, 2, 0], r[:, 1, 2] + r[:, 2, 1]
+    # Shepperd: pivot on the largest of the four squared components, for accuracy at every angle
+    for j in range(4):
+        m = k == j
+        if not m.any():
+            continue
+        big = 0.5 * np.sqrt(np.maximum(1.0 + (tr[m] if j == 0 else 2.0 * d[m, j] - tr[m]), 0.0))
+        f = 0.25 / big
+        if j == 0:
+            q[m] = np.stack([big, w[m, 0] * f, w[m, 1] * f, w[m, 2] * f], axis=1)
+        elif j == 1:
+            q[m] = np.stack([w[m, 0] * f, big, s01[m] * f, s02[m] * f], axis=1)
+        elif j == 2:
+            q[m] = np.stack([w[m, 1] * f, s01[m] * f, big, s12[m] * f], axis=1)
+        else:
+            q[m] = np.stack([w[m, 2] * f, s02[m] * f, s12[m] * f, big], axis=1)
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    q[q[:, 0] < 0] *= -1.0
+    return q
+
+
 def rotation_from_euler_parameters(ep: np.ndarray) -> np.ndarray:
     """Rotation matrices of (not necessarily normalised) quaternions, shape (..., 4) -> (..., 3, 3)."""
     q = np.asarray(ep, dtype=float)
@@ -193,6 +223,29 @@ def arc_lengths(positions: np.ndarray, rotations: np.ndarray) -> np.ndarray:
     half = 0.5 * np.arccos(cos_t)
     factor = np.where(half > 1e-8, half / np.where(half > 1e-8, np.sin(half), 1.0), 1.0 + half**2 / 6.0)
     return chord * factor
+
+
+def _rotvec_exp(v: np.ndarray) -> np.ndarray:
+    """Rotation matrices of rotation vectors, shape (K, 3) -> (K, 3, 3) (Rodrigues)."""
+    th = np.linalg.norm(v, axis=1)
+    small = th < 1e-8
+    safe = np.where(small, 1.0, th)
+    a = np.where(small, 1.0 - th**2 / 6.0, np.sin(th) / safe)
+    b = np.where(small, 0.5 - th**2 / 24.0, (1.0 - np.cos(th)) / safe**2)
+    k = np.zeros((len(v), 3, 3))
+    k[:, 0, 1], k[:, 0, 2], k[:, 1, 2] = -v[:, 2], v[:, 1], -v[:, 0]
+    k[:, 1, 0], k[:, 2, 0], k[:, 2, 1] = v[:, 2], -v[:, 1], v[:, 0]
+    return np.eye(3)[None] + a[:, None, None] * k + b[:, None, None] * np.einsum("kij,kjl->kil", k, k)
+
+
+def _rotvec_log(r: np.ndarray) -> np.ndarray:
+    """Rotation vectors of rotation matrices with angles below pi, shape (K, 3, 3) -> (K, 3)."""
+    c = np.clip((np.trace(r, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
+    th = np.arccos(c)
+    w = np.stack([r[:, 2, 1] - r[:, 1, 2], r[:, 0, 2] - r[:, 2, 0], r[:, 1, 0] - r[:, 0, 1]], axis=1)
+    small = th < 1e-8
+    f = np.where(small, 0.5 + th**2 / 12.0, th / (2.0 * np.sin(np.where(small, 1.0, th))))
+    return f[:, None] * w
 
 
 def _minimal_rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -269,6 +322,8 @@ class BeamChain:
         self._masses: list[tuple[int, float]] = []
         self._assembled = False
         self._last_good_ode2: np.ndarray | None = None
+        self._history: list[tuple[np.ndarray, np.ndarray]] = []  # (reference, deformation) of the last solves
+        self._static_solver: exu.MainSolverStatic | None = None  # kept: re-initialising it costs time
         self._last_good_ae: np.ndarray | None = None
         self._build()
 
@@ -276,7 +331,7 @@ class BeamChain:
     def _reference_coordinates(self, pos: np.ndarray, rot: np.ndarray) -> np.ndarray:
         """Node reference coordinates, shape (N+1, 7) (GE: position, Euler parameters) or (N+1, 6) (ANCF)."""
         if self.formulation == "ge_beam":
-            return np.concatenate([pos, np.array([euler_parameters(r) for r in rot])], axis=1)
+            return np.concatenate([pos, euler_parameters_batch(rot)], axis=1)
         # ANCF: unit slope along the tangent, consistent with element lengths equal to the arc length
         return np.concatenate([pos, rot[:, :, 0]], axis=1)
 
@@ -495,8 +550,14 @@ class BeamChain:
             self.mbs.SetNodeParameter(n, "referenceCoordinates", [float(v) for v in new[i]])
         for k, e in enumerate(self._elements):
             self.mbs.SetObjectParameter(e, "length", float(lengths[k]))
-        if not keep_configuration and self._last_good_ode2 is not None and self.formulation == "ge_beam":
-            self._last_good_ode2 = self._transport_deformation(old, new, self._last_good_ode2)
+        if not keep_configuration and self._last_good_ode2 is not None:
+            predicted = self._extrapolate(new) if self.settings.warm_predictor == "secant" else None
+            if predicted is not None:
+                self._last_good_ode2 = predicted
+            elif self.formulation == "ge_beam":
+                self._last_good_ode2 = self._transport_deformation(old, new, self._last_good_ode2)
+        elif keep_configuration:
+            self._history.clear()
         if keep_configuration:
             for cfg in (exu.ConfigurationType.Current, exu.ConfigurationType.Initial):
                 q = np.array(self.mbs.systemData.GetODE2Coordinates(configuration=cfg))
@@ -504,6 +565,53 @@ class BeamChain:
                 idx = self._coord_index[:, None] + np.arange(per)[None, :]
                 q[idx] += old - new
                 self.mbs.systemData.SetODE2Coordinates(q.tolist(), configuration=cfg)
+
+    def _deformation(self, ref: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """Deformation of each node relative to its reference, shape (N+1, 6): world displacement and, for the GE
+        beam, the rotation vector of R_ref^T R_cur (for the ANCF cable: the slope increment)."""
+        per = ref.shape[1]
+        idx = self._coord_index[:, None] + np.arange(per)[None, :]
+        disp = q[idx]
+        if self.formulation != "ge_beam":
+            return disp.copy()
+        r_ref = rotation_from_euler_parameters(ref[:, 3:])
+        r_cur = rotation_from_euler_parameters(ref[:, 3:] + disp[:, 3:])
+        local = np.einsum("kji,kjl->kil", r_ref, r_cur)
+        return np.concatenate([disp[:, :3], _rotvec_log(local)], axis=1)
+
+    def _coordinates_from_deformation(self, ref: np.ndarray, d: np.ndarray, q: np.ndarray) -> np.ndarray:
+        per = ref.shape[1]
+        idx = self._coord_index[:, None] + np.arange(per)[None, :]
+        q = q.copy()
+        if self.formulation != "ge_beam":
+            q[idx] = d
+            return q
+        r = np.einsum("kij,kjl->kil", rotation_from_euler_parameters(ref[:, 3:]), _rotvec_exp(d[:, 3:]))
+        ep = euler_parameters_batch(r)
+        ep[np.einsum("ij,ij->i", ep, ref[:, 3:]) < 0] *= -1.0
+        disp = np.concatenate([d[:, :3], ep - ref[:, 3:]], axis=1)
+        q[idx] = disp
+        return q
+
+    def _remember(self) -> None:
+        """Store the converged state for the secant predictor (keeps the last two)."""
+        assert self._last_good_ode2 is not None
+        self._history = [
+            *self._history[-1:],
+            (self._ref_coords.copy(), self._deformation(self._ref_coords, self._last_good_ode2)),
+        ]
+
+    def _extrapolate(self, new: np.ndarray) -> np.ndarray | None:
+        """Secant predictor: D = D1 + a (D1 - D0), a the projection of the new reference step on the last one
+        (clipped to [0, 1.5]); None without two previous solves."""
+        if len(self._history) < 2 or self._last_good_ode2 is None:
+            return None
+        (ref0, d0), (ref1, d1) = self._history
+        step = (ref1 - ref0)[:, :3].ravel()
+        nxt = (new - ref1)[:, :3].ravel()
+        norm2 = float(step @ step)
+        a = float(np.clip(nxt @ step / norm2, 0.0, 1.5)) if norm2 > 1e-24 else 0.0
+        return self._coordinates_from_deformation(new, d1 + a * (d1 - d0), self._last_good_ode2)
 
     def _transport_deformation(self, old: np.ndarray, new: np.ndarray, q: np.ndarray) -> np.ndarray:
         """Warm-start displacement for a moved reference: keep each node's displacement (world frame) and its
@@ -522,7 +630,7 @@ class BeamChain:
             target = np.einsum("kij,kjl,kln->kin", r_new, np.transpose(r_old, (0, 2, 1)), r_cur)  # R_new R_old^T R_cur
         else:
             return q
-        ep_t = np.array([euler_parameters(r) for r in target])
+        ep_t = euler_parameters_batch(target)
         flip = np.einsum("ij,ij->i", ep_t, new[:, 3:]) < 0
         ep_t[flip] *= -1.0
         disp = q[idx]
@@ -566,7 +674,8 @@ class BeamChain:
         sd.SetODE2Coordinates(q0.tolist(), configuration=exu.ConfigurationType.Initial)
         if ae0.size:
             sd.SetAECoordinates(ae0.tolist(), configuration=exu.ConfigurationType.Initial)
-        solver = exu.MainSolverStatic()
+        solver = self._static_solver if self._static_solver is not None else exu.MainSolverStatic()
+        self._static_solver = solver
         ss = self._simulation_settings(load_steps, adaptive, modified)
         try:
             ok = bool(solver.SolveSystem(self.mbs, ss))
@@ -618,6 +727,7 @@ class BeamChain:
             if ok:
                 self._last_good_ode2 = np.asarray(sd.GetODE2Coordinates(configuration=exu.ConfigurationType.Current))
                 self._last_good_ae = np.asarray(sd.GetAECoordinates(configuration=exu.ConfigurationType.Current))
+                self._remember()
                 pos, rot = self.node_state()
                 return StaticResult(
                     positions=pos,
@@ -742,5 +852,6 @@ __all__ = [
     "StaticSolverSettings",
     "arc_lengths",
     "euler_parameters",
+    "euler_parameters_batch",
     "rotation_from_euler_parameters",
 ]
