@@ -89,6 +89,8 @@ class StaticSolverSettings:
     adaptive_step: bool = True  # let Exudyn shrink a load step that fails (within one attempt)
     numerical_jacobian: bool = True  # DESIGN.md: the GE beam's analytic Jacobian stalls Newton for stiff EA
     warm_start: bool = True  # re-solve from the previous displacement with one load step before going cold
+    warm_max_iterations: int = 10  # [-] a warm attempt that needs more is abandoned for the cold path (a good
+    # warm start converges in 3-5; letting a bad one run to max_iterations only wastes time)
     warm_predictor: str = "secant"  # "displacement" (raw increment), "world"/"local" (rotation transported), or
     # "secant": "local" plus a linear extrapolation of the deformation along the last reference step (sequences)
     modified_newton_warm: bool = False  # warm attempts reuse the Jacobian (modified Newton); measured no faster
@@ -474,7 +476,9 @@ class BeamChain:
         self._coord_index = np.array([self.mbs.GetNodeODE2Index(n) for n in self._nodes], dtype=int)
         self._assembled = True
 
-    def _simulation_settings(self, load_steps: int, adaptive: bool, modified: bool = False) -> exu.SimulationSettings:
+    def _simulation_settings(
+        self, load_steps: int, adaptive: bool, modified: bool = False, max_iterations: int | None = None
+    ) -> exu.SimulationSettings:
         s = self.settings
         ss = exu.SimulationSettings()
         ss.solution.file.write = False
@@ -484,7 +488,7 @@ class BeamChain:
         ss.staticSolver.verboseMode = 0
         ss.staticSolver.newton.relativeTolerance = s.relative_tolerance
         ss.staticSolver.newton.absoluteTolerance = self._absolute_tolerance()
-        ss.staticSolver.newton.maxIterations = s.max_iterations
+        ss.staticSolver.newton.maxIterations = s.max_iterations if max_iterations is None else max_iterations
         ss.staticSolver.newton.numericalDifferentiation.forODE2 = s.numerical_jacobian
         ss.staticSolver.numberOfLoadSteps = int(load_steps)
         ss.staticSolver.adaptiveStep = bool(adaptive)
@@ -668,7 +672,13 @@ class BeamChain:
 
     # ------------------------------------------------------------------------------------------------ statics
     def _attempt(
-        self, load_steps: int, adaptive: bool, q0: np.ndarray, ae0: np.ndarray, modified: bool = False
+        self,
+        load_steps: int,
+        adaptive: bool,
+        q0: np.ndarray,
+        ae0: np.ndarray,
+        modified: bool = False,
+        max_iterations: int | None = None,
     ) -> tuple[bool, int, float]:
         sd = self.mbs.systemData
         sd.SetODE2Coordinates(q0.tolist(), configuration=exu.ConfigurationType.Initial)
@@ -676,7 +686,7 @@ class BeamChain:
             sd.SetAECoordinates(ae0.tolist(), configuration=exu.ConfigurationType.Initial)
         solver = self._static_solver if self._static_solver is not None else exu.MainSolverStatic()
         self._static_solver = solver
-        ss = self._simulation_settings(load_steps, adaptive, modified)
+        ss = self._simulation_settings(load_steps, adaptive, modified, max_iterations)
         try:
             ok = bool(solver.SolveSystem(self.mbs, ss))
         except (exu.SolverError, exu.ExudynError, RuntimeError, ValueError):  # singular Jacobian, diverged
@@ -712,17 +722,19 @@ class BeamChain:
         sd = self.mbs.systemData
         n2 = len(sd.GetODE2Coordinates(configuration=exu.ConfigurationType.Current))
         nae = len(sd.GetAECoordinates(configuration=exu.ConfigurationType.Current))
-        attempts: list[tuple[int, bool, np.ndarray, np.ndarray, bool]] = []
+        # (load steps, adaptive stepping, start displacement, start multipliers, modified Newton, is warm)
+        attempts: list[tuple[int, bool, np.ndarray, np.ndarray, bool, bool]] = []
         if warm and self._last_good_ode2 is not None:
-            attempts.append((1, False, self._last_good_ode2, self._last_good_ae, s.modified_newton_warm))
+            attempts.append((1, False, self._last_good_ode2, self._last_good_ae, s.modified_newton_warm, True))
         steps = max(int(s.load_steps), 1)
         for _ in range(int(s.max_refinements) + 1):
-            attempts.append((steps, s.adaptive_step, np.zeros(n2), np.zeros(nae), False))
+            attempts.append((steps, s.adaptive_step, np.zeros(n2), np.zeros(nae), False, False))
             steps *= 4
         total_it = 0
         residual = float("nan")
-        for k, (steps_k, adaptive, q0, ae0, modified) in enumerate(attempts):
-            ok, it, residual = self._attempt(steps_k, adaptive, q0, ae0, modified)
+        for steps_k, adaptive, q0, ae0, modified, is_warm in attempts:
+            cap = min(s.warm_max_iterations, s.max_iterations) if is_warm else None
+            ok, it, residual = self._attempt(steps_k, adaptive, q0, ae0, modified, cap)
             total_it += it
             if ok:
                 self._last_good_ode2 = np.asarray(sd.GetODE2Coordinates(configuration=exu.ConfigurationType.Current))
@@ -735,7 +747,7 @@ class BeamChain:
                     iterations=total_it,
                     residual=residual,
                     time_s=time.perf_counter() - t0,
-                    warm=bool(k == 0 and len(attempts) > s.max_refinements + 1),
+                    warm=is_warm,
                     load_steps=steps_k,
                 )
         # restore the last converged state so that a later warm start does not start from garbage
