@@ -275,6 +275,9 @@ class BeamChain:
         gravity: gravitational acceleration acting on the distributed mass and point masses, shape (3,) [m/s^2].
         lengths: element lengths, shape (N,) [m]; default `arc_lengths(positions, rotations)`.
         settings: static solver settings.
+        clamp_rotation: optional rotation (3, 3) of the clamp about node 0's reference position: node 0 is held
+            at that rotated pose while the stress-free reference stays where it is (an objectivity test: a
+            rigidly rotated clamp must rotate the answer rigidly). Cold solves start from the rotated reference.
     """
 
     def __init__(
@@ -286,6 +289,7 @@ class BeamChain:
         gravity: Sequence[float] = (0.0, 0.0, 0.0),
         lengths: np.ndarray | None = None,
         settings: StaticSolverSettings | None = None,
+        clamp_rotation: np.ndarray | None = None,
     ) -> None:
         if formulation not in FORMULATIONS:
             raise ValueError(f"formulation {formulation!r} is not one of {FORMULATIONS}")
@@ -315,6 +319,10 @@ class BeamChain:
         self._ref_rot = rotations.copy()
         self._lengths = arc_lengths(positions, rotations) if lengths is None else np.asarray(lengths, dtype=float)
         self._ref_coords = self._reference_coordinates(positions, rotations)
+        q = np.eye(3) if clamp_rotation is None else np.asarray(clamp_rotation, dtype=float)
+        if q.shape != (3, 3) or not np.allclose(q @ q.T, np.eye(3), atol=1e-10) or np.linalg.det(q) < 0:
+            raise ValueError("clamp_rotation must be a proper rotation matrix of shape (3, 3)")
+        self._clamp_rotation = q
 
         self._sc = exu.SystemContainer()
         self.mbs = self._sc.AddSystem()
@@ -395,9 +403,32 @@ class BeamChain:
             coords = [0, 1, 2] + [3 + k for k in range(4) if k != largest]
         else:
             coords = list(range(6))
+        target = self._rotated_reference_displacement()[0]
         for c in coords:
             marker = mbs.AddMarker(ei.MarkerNodeCoordinate(nodeNumber=self._nodes[0], coordinate=c))
-            mbs.AddObject(ei.CoordinateConstraint(markerNumbers=[ground_marker, marker]))
+            mbs.AddObject(ei.CoordinateConstraint(markerNumbers=[ground_marker, marker], offset=float(target[c])))
+
+    def _rotated_reference_displacement(self) -> np.ndarray:
+        """Displacement coordinates (N+1, 7 or 6) that carry the reference rigidly by `clamp_rotation` about node 0
+        (zero without a clamp rotation)."""
+        q, ref = self._clamp_rotation, self._ref_coords
+        if np.allclose(q, np.eye(3)):
+            return np.zeros_like(ref)
+        p0 = self._ref_pos[0]
+        pos = (self._ref_pos - p0) @ q.T + p0
+        if self.formulation == "ge_beam":
+            ep = euler_parameters_batch(np.einsum("ij,kjl->kil", q, self._ref_rot))
+            ep[np.einsum("ij,ij->i", ep, ref[:, 3:]) < 0] *= -1.0
+            return np.concatenate([pos, ep], axis=1) - ref
+        return np.concatenate([pos, ref[:, 3:] @ q.T], axis=1) - ref
+
+    def _cold_start(self, n2: int) -> np.ndarray:
+        q = np.zeros(n2)
+        if not np.allclose(self._clamp_rotation, np.eye(3)):
+            d = self._rotated_reference_displacement()
+            idx = self._coord_index[:, None] + np.arange(d.shape[1])[None, :]
+            q[idx] = d
+        return q
 
     def _check_node(self, node: int) -> int:
         if not (-self.n_elements - 1 <= node <= self.n_elements):
@@ -728,7 +759,7 @@ class BeamChain:
             attempts.append((1, False, self._last_good_ode2, self._last_good_ae, s.modified_newton_warm, True))
         steps = max(int(s.load_steps), 1)
         for _ in range(int(s.max_refinements) + 1):
-            attempts.append((steps, s.adaptive_step, np.zeros(n2), np.zeros(nae), False, False))
+            attempts.append((steps, s.adaptive_step, self._cold_start(n2), np.zeros(nae), False, False))
             steps *= 4
         total_it = 0
         residual = float("nan")

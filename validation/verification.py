@@ -381,8 +381,9 @@ def _helix_reference(n: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def objectivity_cases(elements: int = 16) -> list[CaseResult]:
-    """Helix under gravity and a tip load; the same problem rigidly rotated (clamp, reference and loads) must
-    give the rigidly rotated answer."""
+    """Rotated clamp: a helix (curved, twisted stress-free reference) clamped at a rigidly rotated pose, with
+    gravity and a tip load rotated alike, must take the rigidly rotated equilibrium of the unrotated problem. The
+    reference itself is not rotated, so the element has to carry a finite rigid rotation stress-free."""
     q = _rotation(np.array([1.0, 2.0, 3.0]), 1.1)
     pos, rot = _helix_reference(elements)
     sec = BeamSection(EA=1e3, GA=1e3, EI=1.0, GJ=0.8, mass_per_length=2.0)
@@ -390,19 +391,31 @@ def objectivity_cases(elements: int = 16) -> list[CaseResult]:
     force = np.array([0.5, -1.0, -2.0])
     out = []
     for form in ("ge_beam", "ancf_cable"):
-        tips = []
-        for rq in (np.eye(3), q):
-            chain = BeamChain(pos @ rq.T, np.einsum("ij,kjl->kil", rq, rot), sec, form, gravity=rq @ g)  # type: ignore[arg-type]
-            chain.add_force(-1, rq @ force)
-            tips.append(chain.solve_static().positions)
-        dev = float(np.max(np.linalg.norm(tips[1] - tips[0] @ q.T, axis=1)))
-        disp = float(np.max(np.linalg.norm(tips[0] - pos, axis=1)))
-        # an objective element rotates exactly; what remains is the Newton tolerance (1e-9 relative) on a
-        # displacement of ~disp: 1e-7 L bounds it with margin. DESIGN.md expected the ANCF cable to fail this
-        # (reference curvature subtracted as a global vector); measured on Exudyn 1.13.6 it passes, so it is tested
-        out.append(
-            _case(f"objectivity_{form}", "max node deviation / L [-]", 0.0, dev, 1e-7, f"displacement {disp:.3f} L")
-        )
+        plain = BeamChain(pos, rot, sec, form, gravity=g)  # type: ignore[arg-type]
+        plain.add_force(-1, force)
+        a = plain.solve_static().positions
+        turned = BeamChain(pos, rot, sec, form, gravity=q @ g, clamp_rotation=q)  # type: ignore[arg-type]
+        turned.add_force(-1, q @ force)
+        b = turned.solve_static().positions
+        dev = float(np.max(np.linalg.norm(b - ((a - pos[0]) @ q.T + pos[0]), axis=1)))
+        disp = float(np.max(np.linalg.norm(a - pos, axis=1)))
+        if form == "ge_beam":
+            # an objective element rotates exactly; what remains is the Newton tolerance (1e-9 relative) on a
+            # displacement of ~0.7 L: 1e-7 L bounds it with margin
+            out.append(
+                _case("objectivity_ge_beam", "max node deviation / L [-]", 0.0, dev, 1e-7, f"displacement {disp:.3f} L")
+            )
+        else:
+            out.append(
+                _info(
+                    "objectivity_ancf_cable",
+                    "max node deviation / L [-]",
+                    dev,
+                    "documented limitation: the ANCF cable subtracts the reference curvature as a global vector, so a "
+                    f"rigidly rotated clamp stresses it (deviation {dev / disp:.0%} of the displacement); use it only "
+                    "where the modules stay in one plane",
+                )
+            )
     return out
 
 

@@ -139,3 +139,17 @@ def test_dynamic_period_matches_first_eigenfrequency():
     # generalized-alpha (rho = 0.8) at 200 steps per period: period error < 0.1 %; the N = 8 mesh's
     # eigenfrequency itself is what we compare with, so 1 % covers the crossing-time sampling (0.5 % per step)
     assert abs(measured - period) / period < 0.01
+
+
+def test_rotated_clamp_rotates_a_stress_free_ge_beam_rigidly():
+    pos, rot = arc(8, kappa=1.5)
+    c, s = math.cos(0.7), math.sin(0.7)
+    q = np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])  # about x: out of the arc's plane
+    res = BeamChain(pos, rot, SECTION, clamp_rotation=q).solve_static()
+    # GE beam is objective: the rotated reference is an exact equilibrium (round-off only)
+    assert np.max(np.abs(res.positions - pos @ q.T)) < 1e-10
+    # the ANCF cable is not (DESIGN.md): a rotated clamp bends it; documented, so it must stay visible here
+    ancf = BeamChain(pos, rot, SECTION, "ancf_cable", clamp_rotation=q).solve_static()
+    assert np.max(np.abs(ancf.positions - pos @ q.T)) > 1e-3
+    with pytest.raises(ValueError, match="rotation"):
+        BeamChain(pos, rot, SECTION, clamp_rotation=2.0 * np.eye(3))
