@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from softarm_fem import default_arm
@@ -22,7 +24,8 @@ def trajectory_pressures(points: int, spec=None) -> np.ndarray:
 def bench_fem(quick: bool) -> dict[str, float]:
     """Median FE static solve time [ms] on the default mesh, 300 g payload, gravity on.
 
-    warm: each pressure set of the sequence re-solved in place from the previous one (no rebuild);
+    warm: each pressure set of the sequence re-solved in place from the previous one (no rebuild; the sequence
+    visits 100 sets (24 with `quick`) around a loop, ~13 mm of tip travel between sets);
     cold: the same sets solved from the stress-free reference with the cold load stepping.
     """
     spec = default_arm()
@@ -30,9 +33,17 @@ def bench_fem(quick: bool) -> dict[str, float]:
     p = trajectory_pressures(points, spec)
     model = ArmFEModel(spec, FESettings())
     model.solve(p[-1], 0.3)  # start on the loop
+    cpu0 = time.process_time()
     warm = [s.time_s for s in model.solve_sequence(p, np.full(points, 0.3))]  # type: ignore[union-attr]
+    cpu_warm = (time.process_time() - cpu0) / points
     cold = []
     for k in range(0, points, 4 if quick else 5):
         model.reset()
         cold.append(model.solve(p[k], 0.3).time_s)
-    return {"fem_solve_ms_warm": float(np.median(warm)) * 1e3, "fem_solve_ms_cold": float(np.median(cold)) * 1e3}
+    # wall-clock medians are what a caller waits; the mean CPU time of the warm sequence is reported too, because
+    # on a shared machine the wall time also counts the other processes' share of the cores
+    return {
+        "fem_solve_ms_warm": float(np.median(warm)) * 1e3,
+        "fem_solve_ms_cold": float(np.median(cold)) * 1e3,
+        "fem_solve_cpu_ms_warm_mean": cpu_warm * 1e3,
+    }
