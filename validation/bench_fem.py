@@ -12,12 +12,13 @@ from softarm_fem.fe_model import ArmFEModel, FESettings
 
 def trajectory_pressures(points: int, spec=None) -> np.ndarray:
     """A closed, trajectory-like pressure sequence (points, 6) [Pa]: the bending plane of both modules turns once
-    around the axis (module 1 at 60 kPa mean, module 2 at 48 kPa), moving the tip on a loop ~100 mm off axis."""
+    around the axis (mean pressures 36 and 29 kPa at the default bounds), moving the PCC tip on a loop ~100 mm
+    off axis, like the paper's r = 100 mm circle (50 points: ~12 mm between consecutive sets)."""
     spec = spec or default_arm()
     th = np.linspace(0.0, 2.0 * np.pi, points, endpoint=False)
     one = np.stack([0.5 * (1.0 + np.cos(th - 2.0 * np.pi * k / 3.0)) for k in range(3)], axis=1)
     upper = spec.pressure_bounds[1]
-    p = np.concatenate([0.6 * one, 0.48 * one], axis=1) * upper
+    p = np.concatenate([0.36 * one, 0.29 * one], axis=1) * upper
     return p
 
 
@@ -25,11 +26,11 @@ def bench_fem(quick: bool) -> dict[str, float]:
     """Median FE static solve time [ms] on the default mesh, 300 g payload, gravity on.
 
     warm: each pressure set of the sequence re-solved in place from the previous one (no rebuild; the sequence
-    visits 100 sets (24 with `quick`) around a loop, ~13 mm of tip travel between sets);
+    visits 50 sets (24 with `quick`) around a loop, as a 50-point trajectory would);
     cold: the same sets solved from the stress-free reference with the cold load stepping.
     """
     spec = default_arm()
-    points = 24 if quick else 100
+    points = 24 if quick else 50
     p = trajectory_pressures(points, spec)
     model = ArmFEModel(spec, FESettings())
     model.solve(p[-1], 0.3)  # start on the loop
