@@ -25,7 +25,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -40,7 +40,7 @@ from .beam import (
 )
 from .chamber import chamber_stretches
 from .kinematics import PARTS, backbone
-from .sections import section_properties
+from .sections import SectionProperties, section_properties
 from .spec import CHAMBERS_PER_SEGMENT, ArmSpec, validate_payload
 
 # element frames: the GE beam's axis is its local x, the PCC frames' tangent is their local z; the cyclic
@@ -148,8 +148,8 @@ class ArmFEModel:
 
     # -------------------------------------------------------------------------------------------- geometry
     def _reference(self, pressures: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        pos, rot, stretch = self.references(pressures[None, :])
-        return pos[0], rot[0], self._part if hasattr(self, "_part") else self._parts_of(pressures)
+        pos, rot, _ = self.references(pressures[None, :])
+        return pos[0], rot[0], self._part
 
     def _parts_of(self, pressures: np.ndarray) -> np.ndarray:
         s = self.settings
@@ -366,7 +366,9 @@ class ArmFEModel:
         return chain.eigenfrequencies(count)
 
 
-def _beam_section(props, modulus_factor: float, shear_factor: float, damping_time: float) -> BeamSection:
+def _beam_section(
+    props: SectionProperties, modulus_factor: float, shear_factor: float, damping_time: float
+) -> BeamSection:
     """`BeamSection` from `sections.SectionProperties`: EA, EI scaled by `modulus_factor`, GA by `shear_factor`."""
     return BeamSection(
         EA=modulus_factor * props.EA,
@@ -379,9 +381,4 @@ def _beam_section(props, modulus_factor: float, shear_factor: float, damping_tim
     )
 
 
-def default_settings(**changes: object) -> FESettings:
-    """`FESettings()` with `changes` applied (a convenience for `dataclasses.replace`)."""
-    return replace(FESettings(), **changes)
-
-
-__all__ = ["ArmFEModel", "FESettings", "FESolution", "default_settings"]
+__all__ = ["ArmFEModel", "FESettings", "FESolution"]
