@@ -7,7 +7,9 @@ import importlib
 import sys
 from collections.abc import Sequence
 
-COMMAND_MODULES = ["info", "ik", "workspace", "verify", "validate", "calibrate", "train", "evaluate", "bench"]
+COMMAND_MODULES = [
+    "info", "ik", "workspace", "verify", "validate", "calibrate", "train", "evaluate", "pipeline", "bench",
+]  # fmt: skip
 """Subcommand modules under `validation.commands`, in the order `softarm --help` lists them."""
 
 

@@ -1,0 +1,40 @@
+"""`softarm pipeline`: verify -> calibrate -> validate -> train RRL and RL -> evaluate -> report."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from ..pipeline import Pipeline, PipelineConfig
+from ._common import add_arm_option, arm_from_args, console
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("pipeline", help="the whole study on one arm, ending in report.md and summary.json")
+    p.add_argument("--out", metavar="DIR", default="softarm-out", help="output folder (default softarm-out)")
+    p.add_argument("--quick", action="store_true", help="a few-minute run: small samples, one seed")
+    p.add_argument("--device", default="cpu", help="torch device for training: cpu or cuda (default cpu)")
+    add_arm_option(p)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    spec = arm_from_args(args)
+    config = PipelineConfig.quick_config() if args.quick else PipelineConfig()
+    if args.device.startswith("cuda"):
+        import torch
+
+        if not torch.cuda.is_available():
+            raise ValueError(f"--device {args.device}: CUDA is not available on this machine (use --device cpu)")
+    config = dataclasses.replace(config, device=args.device)
+    out = console()
+    summary = Pipeline(Path(args.out), spec, config, log=out.print).run()
+    out.print(f"report: {Path(args.out) / 'report.md'}   summary: {Path(args.out) / 'summary.json'}")
+    eff = summary["efficiency"]
+    out.print(
+        f"verification passed: {summary['verify_passed']};  reduced-model held-out MAE "
+        f"{summary['calibration_holdout_mae_mm']:.3f} mm;  RRL/RL steps to 5 mm: {eff.get('steps_ratio_5mm')}"
+    )
+    return 0 if summary["verify_passed"] else 1

@@ -1,0 +1,330 @@
+"""`softarm pipeline`: the whole study on one arm, end to end, reusing whatever a previous run already finished.
+
+verify (the FE model solves its equations right) -> calibrate (FE datasets, reduced model) -> validate (PCC and
+reduced vs FE) -> train RRL and RL (rsl-rl PPO on the reduced model, several seeds) -> evaluate (Table 1 on reduced
+and FE, sim-to-sim gap) -> training efficiency (learning curves on reduced, checkpoints on FE) -> report.
+
+Every stage writes its results under the output folder with a key (arm hash + the stage's settings); a rerun with
+the same key loads them instead of recomputing, so an interrupted pipeline resumes at the first unfinished stage.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from softarm_fem import ArmSpec, default_arm
+
+from .io import package_versions, write_json
+
+THRESHOLDS_MM = (10.0, 5.0)
+
+
+@dataclass(frozen=True)
+class PipelineConfig:
+    """Sizes of every stage. `PipelineConfig.quick()` is the few-minute variant the end-to-end test runs."""
+
+    quick: bool = False  # the subset of verification, fewer samples/steps/seeds
+    seeds: tuple[int, ...] = (0, 1, 2)  # [-] training seeds per prior (efficiency statistics over these)
+    train_steps: int = 3_000_000  # [env steps] budget per training run, summed over environments
+    num_envs: int = 4096  # [-] parallel environments
+    calibration_samples: int = 2048  # [-] Sobol FE samples for the reduced model
+    holdout_pressure_sets: int = 96  # [-] held-out pressure sets of the calibration (each at 4 payloads)
+    fe_checkpoints: int = 4  # [-] checkpoints per run evaluated on FE for the efficiency curves
+    fe_eval_targets_per_payload: int = 16  # [-] held-out FE targets per payload per checkpoint
+    points: int = 50  # [-] points per trajectory (paper: 50)
+    device: str = "cpu"  # torch device for training
+
+    @staticmethod
+    def quick_config() -> PipelineConfig:
+        return PipelineConfig(
+            quick=True,
+            seeds=(0,),
+            train_steps=200_000,
+            num_envs=1024,
+            calibration_samples=384,
+            holdout_pressure_sets=32,
+            fe_checkpoints=2,
+            fe_eval_targets_per_payload=4,
+            points=16,
+        )
+
+
+def _key(spec: ArmSpec, *parts: Any) -> str:
+    text = json.dumps([spec.spec_hash, *[repr(p) for p in parts]], sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _cached(path: Path, key: str) -> dict[str, Any] | None:
+    """The stage result at `path` if it was written with `key`, else None."""
+    if not path.is_file():
+        return None
+    try:
+        data = json.loads(path.read_text())
+    except json.JSONDecodeError:
+        return None
+    return data if data.get("stage_key") == key else None
+
+
+@dataclass
+class Pipeline:
+    """One pipeline run in `out` (see module docstring)."""
+
+    out: Path
+    spec: ArmSpec = field(default_factory=default_arm)
+    config: PipelineConfig = field(default_factory=PipelineConfig)
+    log: Callable[[str], None] = print
+    reused: list[str] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self.out = Path(self.out)
+        self.figures = self.out / "figures"
+
+    # ------------------------------------------------------------------------------------------------- stages
+    def verify(self) -> dict[str, Any]:
+        from .commands.verify import plot_convergence
+        from .verification import run_verification
+
+        path = self.out / "verify.json"
+        key = _key(self.spec, "verify", self.config.quick)
+        if (hit := _cached(path, key)) is not None:
+            self.reused.append("verify")
+            return hit
+        self.log(f"[verify] FE verification suite ({'quick' if self.config.quick else 'full'}) ...")
+        report = run_verification(quick=self.config.quick, spec=self.spec, progress=lambda s: self.log(f"  {s}"))
+        if report.mesh_convergence is not None:
+            plot_convergence(report, str(self.figures / "mesh_convergence.png"))
+        data = {**report.to_dict(), "stage_key": key}
+        write_json(path, data)
+        return data
+
+    def calibrate(self) -> dict[str, Any]:
+        from .calibration import CalibrationConfig, run_calibration, write_outputs
+
+        cal_dir = self.out / "calibration"
+        cfg = CalibrationConfig(
+            samples=self.config.calibration_samples, holdout_pressure_sets=self.config.holdout_pressure_sets
+        )
+        key = _key(self.spec, "calibrate", cfg)
+        path = self.out / "calibration.json"
+        if (hit := _cached(path, key)) is not None and Path(hit["artifact"]).exists():
+            self.reused.append("calibrate")
+            return hit
+        self.log(f"[calibrate] FE sweep of {cfg.samples} samples and reduced-model fit ...")
+        result = run_calibration(cal_dir, self.spec, cfg, progress=False, log=lambda s: self.log(f"  {s}"))
+        data = {**write_outputs(result, cal_dir, None), "stage_key": key}
+        write_json(path, data)
+        return data
+
+    def validate(self, artifact: str) -> dict[str, Any]:
+        from .fidelity import ValidationConfig, make_levels, run_validation
+        from .figures import plot_mae_vs_payload, plot_tracking
+
+        cfg = ValidationConfig(points=self.config.points)
+        key = _key(self.spec, "validate", cfg, _file_hash(artifact))
+        path = self.out / "validate.json"
+        if (hit := _cached(path, key)) is not None:
+            self.reused.append("validate")
+            return hit
+        self.log("[validate] PCC and reduced levels against the FE ground truth ...")
+        levels = make_levels(["pcc", "reduced"], self.spec, artifact)
+        report = run_validation(self.spec, levels, cfg)
+        plot_mae_vs_payload(report, self.figures / "fig4_ik_mae_vs_payload.png")
+        plot_tracking(report, "pcc", self.figures / "ik_tracking_pcc.png")
+        data = {**report.to_dict(), "stage_key": key}
+        write_json(path, data)
+        return data
+
+    def train(self, artifact: str, prior: str, seed: int) -> dict[str, Any]:
+        from fidelity_levels.reduced import ReducedModel
+        from training.runner import train
+
+        cfg = self.train_config(prior, seed)
+        directory = self.out / "policies" / f"{'rrl' if prior == 'ik' else 'rl'}-s{seed}"
+        key = _key(self.spec, "train", cfg, _file_hash(artifact))
+        path = directory / "pipeline_stage.json"
+        if (hit := _cached(path, key)) is not None and (directory / "policy.json").exists():
+            self.reused.append(f"train {directory.name}")
+            return hit
+        if directory.exists():  # a run with other settings, or one that was interrupted: start it afresh
+            import shutil
+
+            shutil.rmtree(directory)
+        self.log(f"[train] {directory.name}: {cfg.num_iterations * cfg.steps_per_iteration:,} env steps on reduced ...")
+        level = ReducedModel.load(artifact, self.spec).to(self.config.device)
+        result = train(level, cfg, directory, spec=self.spec, device=self.config.device)
+        data = {**result.summary_json(), "directory": str(directory), "curve": result.curve, "stage_key": key}
+        write_json(path, data)
+        return data
+
+    def train_config(self, prior: str, seed: int) -> Any:
+        """The `TrainConfig` of one run: defaults, with this pipeline's prior, seed, budget and environments."""
+        from training.config import RunnerConfig, TrainConfig
+
+        base = TrainConfig()
+        env = dataclasses.replace(base.env, prior=prior, num_envs=self.config.num_envs)
+        cfg = dataclasses.replace(base, env=env, total_env_steps=self.config.train_steps, seed=seed)
+        # checkpoints spread over the run, for the FE learning curve
+        interval = max(1, cfg.num_iterations // max(self.config.fe_checkpoints, 1))
+        return dataclasses.replace(cfg, runner=dataclasses.replace(RunnerConfig(), save_interval=interval))
+
+    def evaluate(self, artifact: str, policy_dirs: dict[str, str]) -> dict[str, Any]:
+        from fidelity_levels.reduced import ReducedModel
+
+        from .commands.evaluate import load_policies
+        from .evaluation import EvaluationConfig, evaluate_controllers
+        from .figures import plot_policy_tracking
+
+        cfg = EvaluationConfig(points=self.config.points)
+        key = _key(
+            self.spec,
+            "evaluate",
+            cfg,
+            _file_hash(artifact),
+            sorted(policy_dirs.items()),
+            [_file_hash(Path(d) / "policy.json") for d in policy_dirs.values()],
+        )
+        path = self.out / "evaluate.json"
+        if (hit := _cached(path, key)) is not None:
+            self.reused.append("evaluate")
+            return hit
+        self.log("[evaluate] IK, Jacobian closed loop, RL and RRL on the reduced model and the FE model ...")
+        policies = load_policies(list(policy_dirs.values()), self.spec)
+        reduced = ReducedModel.load(artifact, self.spec)
+        report = evaluate_controllers(self.spec, policies, reduced, cfg, progress=lambda s: self.log(f"  {s}"))
+        for traj, fig in (("viviani", "fig6"), ("circle", "fig7")):
+            plot_policy_tracking(report, traj, self.figures / f"{fig}_tracking_{traj}.png")
+        data = {**report.to_dict(), "stage_key": key}
+        write_json(path, data)
+        return data
+
+    def fe_curve(self, run: dict[str, Any]) -> list[dict[str, float]]:
+        """Held-out MAE on the FE model of each saved checkpoint of one run (env steps, MAE [mm])."""
+        from fidelity_levels.fem import FEModel
+        from training.evaluation import held_out_tasks
+        from training.policy import build_actor, load_policy
+
+        directory = Path(run["directory"])
+        path = directory / "fe_curve.json"
+        key = _key(self.spec, "fe_curve", run["stage_key"], self.config.fe_eval_targets_per_payload)
+        if (hit := _cached(path, key)) is not None:
+            return hit["curve"]
+        policy = load_policy(directory, self.spec)
+        cfg = dataclasses.replace(policy.config, eval_targets_per_payload=self.config.fe_eval_targets_per_payload)
+        mdp = policy.mdp(FEModel(self.spec), self.spec)
+        tasks = held_out_tasks(mdp, cfg)  # targets reachable on the FE model itself
+        checkpoints = sorted(directory.glob("model_*.pt"), key=_iteration)
+        curve = []
+        for ckpt in checkpoints:
+            it = _iteration(ckpt)
+            if it < 0:
+                continue
+            actor = build_actor(policy.config)
+            actor.load_state_dict(torch.load(ckpt, map_location="cpu", weights_only=False)["actor_state_dict"])
+            policy.actor = actor.eval()
+            res = policy.rollout(mdp, tasks)
+            curve.append({"iteration": it, "env_steps": it * policy.config.steps_per_iteration, "mae_mm": res.mae_mm})
+            self.log(f"  {directory.name}: checkpoint {it} on FE: {res.mae_mm:.2f} mm")
+        write_json(path, {"curve": curve, "stage_key": key})
+        return curve
+
+    # ---------------------------------------------------------------------------------------------------- run
+    def run(self) -> dict[str, Any]:
+        t0 = time.perf_counter()
+        self.out.mkdir(parents=True, exist_ok=True)
+        verify = self.verify()
+        cal = self.calibrate()
+        artifact = cal["artifact"]
+        validate = self.validate(artifact)
+        runs = {prior: [self.train(artifact, prior, s) for s in self.config.seeds] for prior in ("ik", "none")}
+        first = {"rrl": runs["ik"][0]["directory"], "rl": runs["none"][0]["directory"]}
+        evaluation = self.evaluate(artifact, first)
+        self.log("[efficiency] checkpoints of every run on the FE model ...")
+        fe_curves = {p: [self.fe_curve(r) for r in rs] for p, rs in runs.items()}
+        efficiency = efficiency_summary(runs, fe_curves)
+        summary = {
+            "table1": evaluation["table1"],
+            "gap_mm": evaluation["gap_mm"],
+            "efficiency": efficiency,
+            "verify_passed": bool(verify["passed"]),
+            "calibration_holdout_mae_mm": cal["reduced_holdout_mae_mm"],
+            "validation": validate["rows"],
+            "budget": validate["budget"],
+            "spec_hash": self.spec.spec_hash,
+            "config": dataclasses.asdict(self.config),
+            "reused_stages": self.reused,
+            "wall_s": time.perf_counter() - t0,
+            "versions": package_versions(),
+        }
+        from .report import plot_efficiency, plot_gap, write_report
+
+        plot_efficiency(runs, fe_curves, self.figures / "fig8_learning_curves.png")
+        plot_gap(evaluation["gap_mm"], self.figures / "sim_to_sim_gap.png")
+        write_json(self.out / "summary.json", summary)
+        write_report(self.out / "report.md", summary, verify, cal, self.figures)
+        return summary
+
+
+def _iteration(path: Path) -> int:
+    stem = path.stem.removeprefix("model_")
+    return int(stem) if stem.isdigit() else -1
+
+
+def _file_hash(path: str | Path) -> str:
+    p = Path(path)
+    files = sorted(p.rglob("*")) if p.is_dir() else [p]
+    h = hashlib.sha256()
+    for f in files:
+        if f.is_file():
+            h.update(f.name.encode())
+            h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def _steps_to(curve: list[dict[str, float]], threshold: float) -> int | None:
+    for row in curve:
+        if row["mae_mm"] <= threshold:
+            return int(row["env_steps"])
+    return None
+
+
+def efficiency_summary(runs: dict[str, list[dict]], fe_curves: dict[str, list[list[dict]]]) -> dict[str, Any]:
+    """Env steps to 10 mm and 5 mm per run (reduced: the training curve; fem: the checkpoints), and the ratios."""
+    out: dict[str, Any] = {}
+    for prior, name in (("ik", "rrl"), ("none", "rl")):
+        per_seed = []
+        for run, fe in zip(runs[prior], fe_curves[prior], strict=True):
+            per_seed.append(
+                {
+                    "seed": run["seed"],
+                    "final_mae_mm": run["final_mae_mm"],
+                    "env_steps": run["env_steps"],
+                    "wall_s": run["wall_s"],
+                    "steps_to_mm_reduced": {f"{t:g}": _steps_to(run["curve"], t) for t in THRESHOLDS_MM},
+                    "steps_to_mm_fem": {f"{t:g}": _steps_to(fe, t) for t in THRESHOLDS_MM},
+                    "final_fem_mae_mm": fe[-1]["mae_mm"] if fe else None,
+                }
+            )
+        out[name] = {"seeds": per_seed}
+        for plant in ("reduced", "fem"):
+            for t in THRESHOLDS_MM:
+                vals = [s[f"steps_to_mm_{plant}"][f"{t:g}"] for s in per_seed]
+                out[name][f"mean_steps_to_{t:g}mm_{plant}"] = (
+                    float(np.mean(vals)) if vals and all(v is not None for v in vals) else None
+                )
+    r, l_ = out["rrl"].get("mean_steps_to_5mm_reduced"), out["rl"].get("mean_steps_to_5mm_reduced")
+    out["steps_ratio_5mm"] = (r / l_) if (r is not None and l_) else None
+    out["note"] = (
+        "steps_ratio_5mm = RRL / RL mean env steps to a held-out MAE of 5 mm on the reduced model; null where either "
+        "never reached 5 mm within its budget (then RL needs more than its whole budget)"
+    )
+    return out
