@@ -32,33 +32,46 @@ class FEBatchResult:
     backbone: np.ndarray | None = None
 
 
-def warm_start_order(pressures: np.ndarray, payload: np.ndarray, spec: ArmSpec) -> np.ndarray:
+def warm_start_order(
+    pressures: np.ndarray, payload: np.ndarray, spec: ArmSpec, payload_scale: float = 0.3
+) -> np.ndarray:
     """An order for solving a batch that keeps consecutive samples close, so warm starts succeed.
 
-    Samples are grouped by payload (ascending), and within a group chained greedily by nearest neighbour in
-    pressure scaled by the bounds' width, starting from the sample closest to zero pressure.
+    With a few distinct payloads (<= 10: the validation grids), samples are grouped by payload (ascending) and
+    chained greedily by nearest neighbour in pressure scaled by the bounds' width, each chain starting from the
+    sample closest to zero pressure. With continuous payloads (random sweeps), one chain runs through pressure and
+    payload together, the payload scaled by `payload_scale` [kg].
 
     Args:
         pressures: (B, 6) [Pa].
         payload: (B,) [kg].
         spec: the arm (for the pressure scale).
+        payload_scale: payload difference [kg] that counts as much as the full pressure range of one chamber.
 
     Returns:
         A permutation of range(B), shape (B,) int.
     """
     lower, upper = spec.pressure_bounds
     width = np.where(upper > lower, upper - lower, 1.0)
+    m = np.asarray(payload, dtype=float)
     x = (np.asarray(pressures, dtype=float) - lower) / width
+    values = np.unique(m)
+    if len(values) > 10:
+        x = np.concatenate([x, (m / payload_scale)[:, None]], axis=1)
+        groups = [np.arange(len(m))]
+    else:
+        groups = [np.flatnonzero(m == v) for v in values]
     order: list[int] = []
-    for m in np.unique(payload):
-        idx = np.flatnonzero(payload == m)
-        left = list(idx)
-        current = left.pop(int(np.argmin(np.linalg.norm(x[left], axis=1))))
-        order.append(current)
-        while left:
-            d = np.linalg.norm(x[left] - x[current], axis=1)
-            current = left.pop(int(np.argmin(d)))
+    for idx in groups:
+        left = idx.copy()
+        k = int(np.argmin(np.linalg.norm(x[left], axis=1)))
+        while True:
+            current = int(left[k])
             order.append(current)
+            left = np.delete(left, k)
+            if not len(left):
+                break
+            k = int(np.argmin(np.linalg.norm(x[left] - x[current], axis=1)))
     return np.asarray(order, dtype=int)
 
 

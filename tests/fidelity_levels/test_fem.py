@@ -85,3 +85,15 @@ def test_picklable_and_usable_in_a_worker_process():
     with ProcessPoolExecutor(max_workers=1) as pool:
         remote = pool.submit(_tips_in_worker, fe).result(timeout=120)
     assert np.allclose(remote, fe.tip_position(P[:2], M[:2]), atol=1e-9)
+
+
+def test_warm_start_order_chains_continuous_payloads_through_neighbours():
+    rng = np.random.default_rng(1)
+    p = rng.uniform(0, 200e3, (200, 6))
+    m = rng.uniform(0.0, 0.3, 200)
+    order = warm_start_order(p, m, SPEC)
+    assert sorted(order.tolist()) == list(range(200))
+    x = np.concatenate([p / 200e3, m[:, None] / 0.3], axis=1)
+    chained = np.linalg.norm(np.diff(x[order], axis=0), axis=1).mean()
+    as_given = np.linalg.norm(np.diff(x, axis=0), axis=1).mean()
+    assert chained < 0.6 * as_given  # consecutive samples are much closer than in the caller's order
