@@ -29,7 +29,7 @@ class RewardConfig:
     distance_scale: float = 0.01  # [m] tip error that costs 1 reward unit per step in the linear distance term
     precision_scale: float = 0.004  # [m] length scale of the exponential precision bonus exp(-d / scale)
     precision_weight: float = 1.0  # [-] weight of the precision bonus (its maximum per step)
-    progress_weight: float = 0.0  # [-] weight of the per-step error reduction (d_prev - d) / distance_scale
+    progress_weight: float = 1.0  # [-] weight of the per-step error reduction (d_prev - d) / distance_scale
     action_weight: float = 0.0  # [-] weight of the mean squared normalised action
 
 
@@ -37,14 +37,16 @@ class RewardConfig:
 class EnvConfig:
     """The reaching MDP (DESIGN.md "Residual RL", paper section 4.1), shared by every environment in `training`."""
 
-    num_envs: int = 4096  # [-] parallel environments in `SoftArmVecEnv` (the gymnasium env is always one)
+    num_envs: int = 512  # [-] parallel environments in `SoftArmVecEnv` (the gymnasium env is always one)
     prior: str = "ik"  # "ik" (RRL: start from PCC IK pressures) or "none" (RL: start from a random in-bound guess)
     action_scale: float = 10e3  # [Pa] pressure change per chamber for an action of 1 (actions are clipped to [-1, 1])
-    episode_length: int = 16  # [steps] episode length; episodes end only by this time limit
+    # [steps] episodes end only by this limit. At 10 kPa per step a ~45 mm IK error takes ~15-20 steps to close
+    # (measured on the stand-in plant); the rest of the episode teaches the policy to hold the target.
+    episode_length: int = 40
     payload_range: tuple[float, float] = (0.0, 0.3)  # [kg] payload sampled uniformly in [lo, hi]; lo == hi: fixed
     error_scale: float = 0.05  # [m] target - tip is divided by this in the observation
     payload_scale: float = 0.3  # [kg] payload is divided by this in the observation
-    task_pool_size: int = 8192  # [-] tasks (target, payload, IK start) kept ready for resets; 0: solve each reset
+    task_pool_size: int = 4096  # [-] tasks (target, payload, IK start) kept ready for resets; 0: solve each reset
     task_pool_refresh: int = 256  # [-] pool entries replaced by fresh tasks every task_pool_refresh_interval steps
     task_pool_refresh_interval: int = 64  # [steps] period of the pool refresh
     reward: RewardConfig = field(default_factory=RewardConfig)
@@ -80,7 +82,7 @@ class EnvConfig:
 class ModelConfig:
     """An rsl-rl `MLPModel` (actor or critic)."""
 
-    hidden_dims: tuple[int, ...] = (128, 128)  # [-] hidden layer widths
+    hidden_dims: tuple[int, ...] = (64, 64)  # [-] hidden layer widths (128x128 learnt no faster per env step)
     activation: str = "elu"  # rsl-rl activation name
     obs_normalization: bool = True  # running mean/std normalisation of the observation inside the model
 
@@ -98,7 +100,7 @@ class PPOConfig:
     """Keyword arguments of `rsl_rl.algorithms.PPO`."""
 
     num_learning_epochs: int = 5  # [-]
-    num_mini_batches: int = 4  # [-]
+    num_mini_batches: int = 16  # [-] more, smaller gradient steps per sample (same compute): learnt ~2x faster
     clip_param: float = 0.2  # [-]
     gamma: float = 0.95  # [-] discount; episodes are short, credit beyond ~20 steps is not needed
     lam: float = 0.95  # [-] GAE lambda

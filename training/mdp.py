@@ -49,7 +49,14 @@ def torch_plant(level: Any) -> TorchPlant:
         ``plant(pressures (B, 6) [Pa], payload (B,) [kg]) -> tip (B, 3) [m]``.
     """
     if hasattr(level, "tip_position_torch"):
-        return level.tip_position_torch
+
+        def torch_level_plant(pressures: torch.Tensor, payload: torch.Tensor) -> torch.Tensor:
+            # Environments never differentiate through the plant; a level with trainable parameters (the reduced
+            # model's residual MLP) would otherwise build an autograd graph on every step.
+            with torch.no_grad():
+                return level.tip_position_torch(pressures, payload)
+
+        return torch_level_plant
 
     def plant(pressures: torch.Tensor, payload: torch.Tensor) -> torch.Tensor:
         tip = level.tip_position(pressures.detach().cpu().double().numpy(), payload.detach().cpu().double().numpy())

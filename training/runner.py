@@ -6,8 +6,9 @@ on a fixed held-out set of targets and payloads on the training level (MAE in mm
 curve (env steps, wall seconds, MAE). The directory it writes is described in `training.policy`.
 
 rsl-rl-lib 5.5.1 details this module works around (checked in its source): ``learn`` leaves
-``current_learning_iteration`` at the last iteration *done*, so a second ``learn`` (or a resume) would repeat that
-iteration number: it is advanced by one after each chunk and after loading. ``learn`` opens a new TensorBoard
+``current_learning_iteration`` at the last iteration *done*, so a second ``learn`` (or a resume from its own
+``model_{it}.pt``) would repeat that iteration number: it is advanced by one after each chunk, before
+``model_latest.pt`` is saved. ``learn`` opens a new TensorBoard
 writer per call and never closes a plain ``SummaryWriter``: it is closed here after each chunk. The runner does not
 save its config: `config.json` is written here.
 """
@@ -228,7 +229,7 @@ def train(
     if resume and latest.exists():
         with contextlib.redirect_stdout(log_file):
             infos = runner.load(str(latest), map_location=str(device))
-        runner.current_learning_iteration += 1  # rsl-rl stores the last iteration done, not the next one
+        # model_latest.pt is saved after the +1 below, so it already holds the next iteration's number
         state = json.loads(state_path.read_text())
         iterations_done, wall_offset, curve = int(infos["iterations_done"]), float(state["wall_s"]), state["curve"]
         start_mae, initial_mae = float(state["start_mae_mm"]), float(state["initial_mae_mm"])

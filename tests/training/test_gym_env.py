@@ -86,3 +86,9 @@ def test_make_level_errors_are_clear(spec):
         make_level("reduced", spec)
     with pytest.raises(ValueError, match="unknown fidelity level 'abc'"):
         make_level("abc", spec)
+
+
+def test_check_env_passes_on_the_fe_ground_truth(spec):
+    from fidelity_levels import FEModel
+
+    check_env(SoftArmReachEnv(FEModel(spec), CFG), skip_render_check=True)

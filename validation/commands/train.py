@@ -14,6 +14,8 @@ from validation.commands._common import add_arm_option, add_json_option, arm_fro
 
 DEFAULT_STEPS = 3_000_000
 """Default training budget [env steps, summed over environments]."""
+DEFAULT_REDUCED = "softarm-out/calibrate/reduced"
+"""Where `softarm calibrate` writes the reduced-model artifact by default."""
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -25,11 +27,22 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--prior", choices=("ik", "none"), default="ik", help="ik: residual RL on the PCC IK; none: RL")
     p.add_argument("--level", choices=("reduced", "pcc"), default="reduced", help="training level (default reduced)")
-    p.add_argument("--reduced", metavar="PATH", default=None, help="calibrated reduced model (from softarm calibrate)")
+    p.add_argument(
+        "--reduced",
+        metavar="PATH",
+        default=DEFAULT_REDUCED,
+        help=f"calibrated reduced model from softarm calibrate (default {DEFAULT_REDUCED})",
+    )
     p.add_argument("--steps", type=int, default=DEFAULT_STEPS, help=f"env steps to train (default {DEFAULT_STEPS:,})")
     p.add_argument("--seed", type=int, default=0, help="training seed (default 0)")
     p.add_argument("--out", metavar="DIR", default=None, help="policy directory (default runs/train-LEVEL-PRIOR-sSEED)")
-    p.add_argument("--device", default="cpu", help="torch device: cpu or cuda (default cpu)")
+    p.add_argument("--device", default="cpu", help="torch device: cpu, cuda or cuda:N (default cpu)")
+    p.add_argument(
+        "--threads",
+        type=int,
+        default=1,
+        help="torch CPU threads (default 1: the networks are small, and extra threads only spin on a busy machine)",
+    )
     p.add_argument("--num-envs", type=int, default=None, help="parallel environments (default from the config)")
     p.add_argument("--stop-at-mm", type=float, default=None, help="stop once the held-out MAE is <= this [mm]")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its latest checkpoint")
@@ -41,15 +54,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _level(args: argparse.Namespace, spec):  # noqa: ANN001, ANN202
     from training.gym_env import make_level
 
-    if args.level == "reduced" and args.reduced is None:
-        raise ValueError(
-            "--level reduced needs --reduced PATH (the model `softarm calibrate` writes); or use --level pcc"
+    if args.level == "reduced" and not (Path(args.reduced) / "metadata.json").is_file():
+        raise FileNotFoundError(
+            f"no calibrated reduced model at {args.reduced}: run `softarm calibrate` first, pass --reduced PATH, "
+            "or train on --level pcc"
         )
     return make_level(args.level, spec, args.reduced)
 
 
 def run(args: argparse.Namespace) -> int:
     """Run ``softarm train``; returns the exit code."""
+    import torch
     from rich.console import Console
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
     from rich.table import Table
@@ -58,11 +73,13 @@ def run(args: argparse.Namespace) -> int:
     from training.runner import train
     from validation.io import write_json
 
-    if args.device.startswith("cuda"):
-        import torch
-
-        if not torch.cuda.is_available():
-            raise ValueError(f"--device {args.device}: CUDA is not available on this machine (use --device cpu)")
+    if not (args.device == "cpu" or args.device.startswith("cuda")):
+        raise ValueError(f"--device {args.device!r} is not cpu, cuda or cuda:N")
+    if args.device.startswith("cuda") and not torch.cuda.is_available():
+        raise ValueError(f"--device {args.device}: CUDA is not available on this machine (use --device cpu)")
+    if args.threads < 1:
+        raise ValueError(f"--threads {args.threads} must be >= 1")
+    torch.set_num_threads(args.threads)
     if args.steps < 1:
         raise ValueError(f"--steps {args.steps} must be >= 1")
     console = Console()

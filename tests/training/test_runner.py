@@ -1,0 +1,126 @@
+"""End to end through the real rsl-rl `OnPolicyRunner` and PPO: learning, artifacts, ONNX, loading, resuming."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from training.config import EnvConfig, ModelConfig, PPOConfig, RewardConfig, TrainConfig
+from training.evaluation import held_out_tasks
+from training.policy import load_policy
+from training.runner import first_crossings, train
+
+ENV = EnvConfig(
+    num_envs=256,
+    episode_length=16,
+    task_pool_size=512,
+    task_pool_refresh=64,
+    task_pool_refresh_interval=32,
+    reward=RewardConfig(progress_weight=1.0),
+)
+CFG = TrainConfig(
+    env=ENV,
+    actor=ModelConfig(hidden_dims=(64, 64)),
+    critic=ModelConfig(hidden_dims=(64, 64)),
+    ppo=PPOConfig(num_mini_batches=8),
+    total_env_steps=256 * 24 * 8,
+    eval_interval=4,
+    eval_targets_per_payload=16,
+    seed=1,
+)
+
+
+@pytest.fixture(scope="module")
+def run(sag_level, tmp_path_factory):
+    torch.set_num_threads(1)
+    out = tmp_path_factory.mktemp("rrl")
+    return train(sag_level, CFG, out)
+
+
+def test_ppo_through_our_adapter_lowers_the_held_out_mae(run):
+    # 8 PPO iterations (49k env steps) on the stand-in plant, fixed seed: the residual policy must beat the
+    # untrained one (which starts as the IK prior alone) by a clear margin.
+    assert run.initial_mae_mm == pytest.approx(run.start_mae_mm, abs=1.0)  # ~zero initial residual
+    assert run.start_mae_mm > 25.0  # the stand-in's sag makes the IK prior wrong by centimetres
+    assert run.final_mae_mm < run.initial_mae_mm - 3.0
+    assert [row["env_steps"] for row in run.curve] == [0, 4 * 6144, 8 * 6144]
+    assert run.env_steps == 8 * 6144
+
+
+def test_run_directory_records_provenance(run, spec):
+    d = run.directory
+    for name in ("policy.json", "config.json", "model_final.pt", "policy.onnx", "learning_curve.csv", "summary.json"):
+        assert (d / name).is_file(), name
+    assert list(d.glob("events.out.tfevents*")), "rsl-rl wrote no TensorBoard events"
+    meta = json.loads((d / "policy.json").read_text())
+    assert meta["arm_hash"] == spec.spec_hash and meta["level"] == "sag" and meta["prior"] == "ik"
+    assert meta["seed"] == 1 and meta["versions"]["rsl-rl-lib"] == "5.5.1"
+    summary = json.loads((d / "summary.json").read_text())
+    expected = {"prior", "level", "seed", "env_steps", "wall_s", "final_mae_mm", "steps_to_mm", "checkpoint", "onnx"}
+    assert expected <= set(summary) and set(run.summary_json()) == expected
+    assert set(summary["steps_to_mm"]) == {"10", "5"}
+    lines = (d / "learning_curve.csv").read_text().splitlines()
+    assert lines[0] == "iteration,env_steps,wall_s,mae_mm,within_5mm" and len(lines) == 1 + len(run.curve)
+
+
+def test_onnx_matches_torch_on_a_batch(run, spec, sag_level):
+    import onnxruntime as ort
+
+    policy = load_policy(run.directory, spec)
+    mdp = policy.mdp(sag_level, spec)
+    tasks = held_out_tasks(mdp, policy.config)
+    tip = mdp.plant(tasks.start_pressures, tasks.payloads)
+    obs = mdp.observe(tip, tasks.targets, tasks.payloads, tasks.start_pressures)
+    session = ort.InferenceSession(str(run.onnx), providers=["CPUExecutionProvider"])
+    onnx_actions = session.run(["actions"], {"obs": obs.numpy()})[0]
+    assert onnx_actions.shape == (len(tasks), 6)
+    np.testing.assert_allclose(onnx_actions, policy(obs).numpy(), atol=1e-5)
+    assert run.onnx_max_abs_diff < 1e-5
+
+
+def test_loaded_policy_reproduces_the_final_held_out_mae(run, spec, sag_level):
+    policy = load_policy(run.directory, spec)
+    mdp = policy.mdp(sag_level, spec)
+    result = policy.rollout(mdp, held_out_tasks(mdp, policy.config))
+    assert result.mae_mm == pytest.approx(run.final_mae_mm, rel=1e-6)
+
+
+def test_policy_for_another_arm_is_refused(run, spec):
+    other = dataclasses.replace(spec, tip_mass=spec.tip_mass + 0.05)
+    with pytest.raises(ValueError, match="trained for arm .* not for arm"):
+        load_policy(run.directory, other)
+
+
+def test_existing_run_needs_resume(run, sag_level):
+    with pytest.raises(FileExistsError, match="resume"):
+        train(sag_level, CFG, run.directory)
+
+
+def test_resume_continues_from_the_latest_checkpoint(sag_level, tmp_path):
+    cfg = dataclasses.replace(CFG, total_env_steps=256 * 24 * 2, eval_interval=2, eval_targets_per_payload=4)
+    first = train(sag_level, cfg, tmp_path)
+    more = dataclasses.replace(cfg, total_env_steps=256 * 24 * 4)
+    second = train(sag_level, more, tmp_path, resume=True)
+    assert [row["iteration"] for row in second.curve] == [0, 2, 4]
+    assert second.curve[:2] == first.curve
+    assert second.env_steps == 4 * 6144
+    state = torch.load(tmp_path / "model_final.pt", weights_only=False)
+    assert state["iter"] == 4  # rsl-rl's counter continued: iterations 0-1, then 2-3, next is 4
+    with pytest.raises(ValueError, match="config differs"):
+        train(sag_level, dataclasses.replace(more, seed=5), tmp_path, resume=True)
+
+
+def test_first_crossings():
+    curve = [
+        {"env_steps": 0, "wall_s": 0.0, "mae_mm": 40.0},
+        {"env_steps": 10, "wall_s": 1.0, "mae_mm": 9.0},
+        {"env_steps": 20, "wall_s": 2.0, "mae_mm": 11.0},
+        {"env_steps": 30, "wall_s": 3.0, "mae_mm": 4.0},
+    ]
+    steps, wall = first_crossings(curve)
+    assert steps == {"10": 10, "5": 30} and wall == {"10": 1.0, "5": 3.0}
+    assert first_crossings(curve[:2])[0]["5"] is None

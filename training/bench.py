@@ -1,0 +1,52 @@
+"""`softarm bench` entry of `training`: batched environment throughput (policy excluded)."""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+import torch
+
+DEFAULT_REDUCED = Path("softarm-out/calibrate/reduced")
+"""Where `softarm calibrate` writes the reduced-model artifact by default (override: SOFTARM_REDUCED)."""
+
+
+def _bench_level(spec):  # noqa: ANN001, ANN202
+    """The calibrated reduced level if an artifact is found, else PCC; and its name."""
+    path = Path(os.environ.get("SOFTARM_REDUCED", DEFAULT_REDUCED))
+    if (path / "metadata.json").is_file():
+        from fidelity_levels.reduced import ReducedModel
+
+        return ReducedModel.load(path, spec), "reduced"
+    from fidelity_levels import PCCModel
+
+    return PCCModel(spec), "pcc"
+
+
+def bench_env_steps(quick: bool) -> dict[str, float]:
+    """`SoftArmVecEnv` env steps per second: 4,096 envs, CPU, RRL (IK prior), random actions made beforehand.
+
+    Runs on the reduced level when a calibrated artifact exists (``softarm-out/calibrate/reduced`` or
+    ``$SOFTARM_REDUCED``), else on PCC; ``env_steps_level_is_reduced`` says which (1 or 0). Episode resets, task
+    pool refreshes (IK solves) and logging are included; the policy is not.
+    """
+    from softarm_fem import default_arm
+    from training.config import EnvConfig
+    from training.vec_env import SoftArmVecEnv
+
+    spec = default_arm()
+    level, name = _bench_level(spec)
+    num_envs = 4096
+    cfg = EnvConfig(num_envs=num_envs, task_pool_size=4096 if quick else 8192)
+    env = SoftArmVecEnv(level, cfg, device="cpu", seed=0)
+    g = torch.Generator().manual_seed(0)
+    steps = 2 * cfg.task_pool_refresh_interval if quick else 4 * cfg.task_pool_refresh_interval
+    actions = torch.rand((steps, num_envs, 6), generator=g) * 2 - 1
+    with torch.inference_mode():
+        env.step(actions[0])  # warm-up
+        t0 = time.perf_counter()
+        for a in actions:
+            env.step(a)
+        dt = time.perf_counter() - t0
+    return {"env_steps_per_s": steps * num_envs / dt, "env_steps_level_is_reduced": float(name == "reduced")}
