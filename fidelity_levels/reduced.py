@@ -41,11 +41,13 @@ calibrated for another arm, and reports a damaged artifact as such.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import json
 import math
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -274,6 +276,10 @@ class ReducedModel(nn.Module):
         carried = m_after + m_tip  # (B, 1, E) [kg] carried through each element's middle
         # the force through an element, for its extension and shear: its own load acts at its middle
         force = (carried + 0.5 * m_el) * g[None, :, None]  # (B, 3, E) [N]
+        force_ga = force * c_ga
+        inv_ds = 1.0 / ds
+        c_twist = c_gj - c_ei
+        c_stretch = c_ea - c_ga
         skew_gt = _skew(g).T.contiguous()  # moment = skew_gt @ lever  <=>  M = r x g
         chords = chords0
         phi = torch.zeros_like(chords0)
@@ -287,9 +293,9 @@ class ReducedModel(nn.Module):
             # M_j = sum_{k > j} (x_k - x_j) x m_k g  =  r_j x g, r_j the mass-weighted lever arm [kg m]
             lever = mx_after + m_tip * cum[:, :, -1:] - carried * xm
             moment = skew_gt @ lever  # (B, 3, E) [N m]
-            t = chords / ds
+            t = chords * inv_ds
             m_t = (moment * t).sum(1, keepdim=True)
-            phi_new = moment * c_ei + t * (m_t * (c_gj - c_ei))
+            phi_new = moment * c_ei + t * (m_t * c_twist)
             # relaxed fixed-point step with Aitken's dynamic relaxation (Irons & Tuck 1969), per sample:
             # omega_k = -omega_{k-1} r_{k-1} . (r_k - r_{k-1}) / |r_k - r_{k-1}|^2
             r = phi_new - phi
@@ -303,9 +309,9 @@ class ReducedModel(nn.Module):
             big_phi = torch.cumsum(phi, 2) - 0.5 * phi  # accumulated rotation at each element's middle
             rotated = _rotate(big_phi, chords0)
             # extension along the deformed tangent and shear across it, from the force the element carries
-            t_new = rotated / ds
+            t_new = rotated * inv_ds
             n_ax = (force * t_new).sum(1, keepdim=True)
-            chords = rotated + t_new * (n_ax * (c_ea - c_ga)) + force * c_ga
+            chords = rotated + t_new * (n_ax * c_stretch) + force_ga
         x = torch.cumsum(chords, 2).transpose(1, 2) + x0[:, :1]  # (B, E, 3)
         return torch.cat([x0[:, :1], x], 1)
 
@@ -481,7 +487,12 @@ def mean_error(pred: np.ndarray, tip: np.ndarray) -> float:
 
 
 def fit_reduced(
-    spec: ArmSpec, data: SweepResult, config: ReducedConfig | None = None, *, progress: bool = False
+    spec: ArmSpec,
+    data: SweepResult,
+    config: ReducedConfig | None = None,
+    *,
+    progress: bool = False,
+    threads: int | None = 1,
 ) -> tuple[ReducedModel, FitReport]:
     """Calibrate a reduced model on FE samples: physics parameters by least squares, then the residual MLP.
 
@@ -490,13 +501,32 @@ def fit_reduced(
         data: an FE dataset; non-converged samples are excluded (and counted in the report).
         config: model structure and fit settings.
         progress: print the MLP's validation error now and then.
+        threads: torch intra-op threads during the fit (None: leave torch's setting alone).
 
     Returns:
         the fitted model (CPU, float64 buffers, float32 MLP) and the report of what each stage bought.
     """
+    with _torch_threads(threads):
+        return _fit(spec, data, config or ReducedConfig(), progress)
+
+
+@contextlib.contextmanager
+def _torch_threads(n: int | None) -> Iterator[None]:
+    # small tensors: one intra-op thread is as fast on an idle machine and far faster on a busy one
+    if n is None:
+        yield
+        return
+    before = torch.get_num_threads()
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
+def _fit(spec: ArmSpec, data: SweepResult, cfg: ReducedConfig, progress: bool) -> tuple[ReducedModel, FitReport]:
     from scipy.optimize import least_squares
 
-    cfg = config or ReducedConfig()
     if data.manifest.get("spec_hash") not in (None, spec.spec_hash):
         raise ValueError(
             f"dataset was produced for spec hash {data.manifest.get('spec_hash')}, the arm in use has {spec.spec_hash}"

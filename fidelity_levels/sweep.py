@@ -54,6 +54,8 @@ _CHUNK_DIR = "chunks"
 _MANIFEST = "manifest.json"
 _INPUTS = "inputs.npz"
 _RESULT_FIELDS = ("tip", "converged", "iterations", "residual")
+_UMASK = os.umask(0)
+os.umask(_UMASK)
 
 PlantFactory = Callable[[ArmSpec, Any], Any]
 """`plant_factory(spec, settings) -> plant` where `plant.solve_batch(pressures (n, 6) [Pa], payload (n,) [kg])`
@@ -176,6 +178,7 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
+        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp creates 0600; give the file the permissions open() would
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
             fh.flush()
@@ -337,6 +340,16 @@ class SweepDataset:
         atomic_write_npz(root / _INPUTS, pressures=pressures, payload=payload)
         atomic_write_json(path, manifest)  # last: a folder with a manifest always has its inputs
         return cls(root, manifest, np.asarray(pressures), np.asarray(payload))
+
+    @classmethod
+    def open(cls, root: str | Path) -> SweepDataset:
+        """Open an existing dataset as it is (no manifest to compare: for reading and reports)."""
+        root = Path(root)
+        path = root / _MANIFEST
+        if not path.is_file():
+            raise FileNotFoundError(f"no sweep dataset at {root} (no {_MANIFEST})")
+        manifest = json.loads(path.read_text())
+        return cls.create_or_open(root, manifest, np.zeros((0, NUM_CHAMBERS)), np.zeros(0))
 
     def chunk_path(self, k: int) -> Path:
         return self.root / _CHUNK_DIR / f"chunk_{k:06d}.npz"

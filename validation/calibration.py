@@ -337,30 +337,29 @@ def run_calibration(
 # ----------------------------------------------------------------------------------------------------------------
 def print_report(result: CalibrationResult, console: Any) -> None:
     """The human tables: held-out error per payload and trajectory error per payload, PCC vs physics vs reduced."""
-    from rich.markup import escape
     from rich.table import Table
 
-    tab = Table(title=escape("reduced model vs FE, held-out samples (mean / max tip error [mm])"))
-    for col in ("payload [g]", "n", "PCC", "physics fit", "reduced (physics + residual)"):
-        tab.add_column(escape(col), justify="right")
+    tab = Table(title="held-out FE samples: tip error vs FE, mean / max [mm]")
+    for col in ("payload [g]", "n", "PCC", "physics fit", "reduced"):
+        tab.add_column(col, justify="right")
     for r in result.holdout:
         tab.add_row(
             f"{to_g(r['payload']):.0f}",
             str(r["n"]),
-            f"{to_mm(r['pcc_mae']):.2f} / {to_mm(r['pcc_max']):.2f}",
+            f"{to_mm(r['pcc_mae']):.1f} / {to_mm(r['pcc_max']):.1f}",
             f"{to_mm(r['physics_mae']):.3f} / {to_mm(r['physics_max']):.3f}",
             f"{to_mm(r['reduced_mae']):.3f} / {to_mm(r['reduced_max']):.3f}",
         )
     console.print(tab)
-    tab = Table(title=escape("reduced model vs FE at the trajectories' PCC IK pressures (mean / max [mm])"))
+    tab = Table(title="trajectories at their PCC IK pressures: tip error vs FE, mean / max [mm]")
     for col in ("trajectory", "payload [g]", "n", "PCC", "physics fit", "reduced"):
-        tab.add_column(escape(col), justify="right")
+        tab.add_column(col, justify="right")
     for r in result.trajectories:
         tab.add_row(
             r["trajectory"],
             f"{to_g(r['payload']):.0f}",
             str(r["n"]),
-            f"{to_mm(r['pcc_mae']):.2f} / {to_mm(r['pcc_max']):.2f}",
+            f"{to_mm(r['pcc_mae']):.1f} / {to_mm(r['pcc_max']):.1f}",
             f"{to_mm(r['physics_mae']):.3f} / {to_mm(r['physics_max']):.3f}",
             f"{to_mm(r['reduced_mae']):.3f} / {to_mm(r['reduced_max']):.3f}",
         )
@@ -423,3 +422,43 @@ def write_outputs(result: CalibrationResult, out: str | Path, json_path: str | P
     if json_path is not None:
         write_json(json_path, payload)
     return payload
+
+
+# ----------------------------------------------------------------------------------------------------------------
+def bench_reduced(quick: bool) -> dict[str, float]:
+    """`reduced_forward_per_s`: reduced-model tips/s (batch 4,096, float32 torch, CPU, default structure), and
+    `fe_samples_per_s`: FE samples/s of a Sobol sweep on the default local pool (one worker per core), timed after
+    the pool and its warm FE models are up (`fe_pool_startup_s` is that one-off cost)."""
+    import tempfile
+
+    from fidelity_levels.sweep import design_samples
+    from softarm_fem.spec import default_arm
+
+    from .bench import best_rate
+
+    spec = default_arm()
+    model = ReducedModel(spec)
+    batch = 4096
+    g = torch.Generator().manual_seed(0)
+    lower, upper = (torch.as_tensor(b, dtype=torch.float32) for b in spec.pressure_bounds)
+    p = lower + torch.rand(batch, 6, generator=g) * (upper - lower)
+    m = torch.rand(batch, generator=g) * 0.4
+    with torch.no_grad():
+        forward = best_rate(lambda: model.tip_position_torch(p, m), batch, repeats=3 if quick else 5)
+
+    n = 64 if quick else 256
+    pressures, payload = design_samples(spec, SampleDesign(n_sobol=n, seed=12345))
+    warm_p, warm_m = design_samples(spec, SampleDesign(n_sobol=32, seed=54321))
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        with make_executor() as ex:
+            run_sweep(Path(tmp) / "warm", spec, warm_p, warm_m, executor=ex, chunk_size=4, progress=False)
+            startup = time.perf_counter() - t0
+            _, stats = run_sweep(
+                Path(tmp) / "bench", spec, pressures, payload, executor=ex, chunk_size=8, progress=False
+            )
+    return {
+        "reduced_forward_per_s": forward,
+        "fe_samples_per_s": stats.solved_samples / stats.wall_seconds,
+        "fe_pool_startup_s": startup,
+    }
