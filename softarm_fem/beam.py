@@ -730,7 +730,7 @@ class BeamChain:
                 ok = False
         return ok, iterations, residual
 
-    def solve_static(self, warm: bool | None = None) -> StaticResult:
+    def solve_static(self, warm: bool | None = None, cold: bool = True) -> StaticResult:
         """Solve the static equilibrium under the current loads and reference curve.
 
         A warm attempt (one load step from the previous displacement) is tried first when a previous solution
@@ -739,6 +739,7 @@ class BeamChain:
 
         Args:
             warm: override `settings.warm_start`.
+            cold: allow the cold attempts (False: warm attempt only, for callers that continue otherwise).
 
         Returns:
             The converged `StaticResult`.
@@ -758,7 +759,7 @@ class BeamChain:
         if warm and self._last_good_ode2 is not None:
             attempts.append((1, False, self._last_good_ode2, self._last_good_ae, s.modified_newton_warm, True))
         steps = max(int(s.load_steps), 1)
-        for _ in range(int(s.max_refinements) + 1):
+        for _ in range(int(s.max_refinements) + 1 if cold else 0):
             attempts.append((steps, s.adaptive_step, self._cold_start(n2), np.zeros(nae), False, False))
             steps *= 4
         total_it = 0
@@ -787,6 +788,17 @@ class BeamChain:
         raise SolverNotConvergedError(
             "static beam solve did not converge", residual=residual, iterations=total_it, attempts=len(attempts)
         )
+
+    @property
+    def has_solution(self) -> bool:
+        """Whether a converged state exists to warm-start from."""
+        return self._last_good_ode2 is not None
+
+    def forget_solution(self) -> None:
+        """Drop the converged state, so that the next static solve is a cold one."""
+        self._last_good_ode2 = None
+        self._last_good_ae = None
+        self._history.clear()
 
     # ----------------------------------------------------------------------------------------------- dynamics
     def run_dynamic(

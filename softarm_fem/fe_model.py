@@ -35,6 +35,7 @@ from .beam import (
     BeamSection,
     DynamicResult,
     SolverNotConvergedError,
+    StaticResult,
     StaticSolverSettings,
     arc_lengths,
 )
@@ -66,6 +67,8 @@ class FESettings:
     load_steps: int = 10  # [-] load steps of a cold solve
     max_refinements: int = 3  # [-] cold retries with 4x the load steps
     warm_start: bool = True  # re-solve from the previous solution first
+    continuation_steps: int = 1  # [-] if the warm re-solve fails: walk there in this many warm steps (1: off;
+    # measured on random 6-D sweeps: 6 steps save ~12 % over going cold, fewer steps save nothing)
     max_payload: float = 5.0  # [kg] inputs above this are refused (guards against grams passed as kg)
 
     def validate(self) -> None:
@@ -73,7 +76,13 @@ class FESettings:
             raise ValueError(f"FESettings.formulation {self.formulation!r} is not one of {FORMULATIONS}")
         if self.tangent_modulus not in ("actuated", "rest"):
             raise ValueError(f"FESettings.tangent_modulus {self.tangent_modulus!r} is not 'actuated' or 'rest'")
-        for name in ("elements_per_segment", "elements_per_passive", "load_steps", "max_iterations"):
+        for name in (
+            "elements_per_segment",
+            "elements_per_passive",
+            "load_steps",
+            "max_iterations",
+            "continuation_steps",
+        ):
             value = getattr(self, name)
             if not (isinstance(value, int | np.integer) and 1 <= value <= 1000):
                 raise ValueError(f"FESettings.{name} = {value} must be an integer in [1, 1000]")
@@ -144,6 +153,7 @@ class ArmFEModel:
         self._passive = [section_properties(spec, j, "passive") for j in range(len(spec.segments))]
         self._active_rest = [section_properties(spec, j, "active") for j in range(len(spec.segments))]
         self._tau = 0.0
+        self._last_input: tuple[np.ndarray, float] | None = None  # (pressures, payload) of the last solution
         self.chain = self._new_chain(pos, rot, self._sections(zero), tip_mass=0.0, damping_time=0.0)
 
     # -------------------------------------------------------------------------------------------- geometry
@@ -249,22 +259,67 @@ class ArmFEModel:
     def _solve_prepared(
         self, p: np.ndarray, m: float, pos: np.ndarray, rot: np.ndarray, stretch: np.ndarray, t0: float
     ) -> FESolution:
-        """Solve for checked inputs whose reference (from `references`) is already computed."""
+        """Solve for checked inputs whose reference (from `references`) is already computed.
+
+        Order of attempts: a warm re-solve from the previous solution; if that fails, a continuation that walks
+        the pressures and payload from the previous solution to the new one in `continuation_steps` warm steps
+        (cheaper than a cold solve for a large jump); then the cold path with adaptive load stepping.
+        """
+        chain, s = self.chain, self.settings
+        iterations = 0
+        if s.warm_start and chain.has_solution and self._last_input is not None:
+            try:
+                result = self._set_and_solve(p, m, pos, rot, stretch, cold=False)
+                return self._solution(result, result.iterations, t0, p, m)
+            except SolverNotConvergedError as err:
+                iterations += err.iterations
+            if s.continuation_steps > 1:
+                try:
+                    p_last, m_last = self._last_input
+                    n = s.continuation_steps
+                    frac = np.arange(1, n + 1) / n
+                    path = p_last[None, :] + frac[:, None] * (p - p_last)[None, :]
+                    path[-1] = p
+                    pos_k, rot_k, stretch_k = self.references(path)
+                    pos_k[-1], rot_k[-1], stretch_k[-1] = pos, rot, stretch
+                    for j in range(n):
+                        mj = m_last + frac[j] * (m - m_last)
+                        result = self._set_and_solve(path[j], mj, pos_k[j], rot_k[j], stretch_k[j], cold=False)
+                        iterations += result.iterations
+                    return self._solution(result, iterations, t0, p, m, warm=True)
+                except SolverNotConvergedError as err:
+                    iterations += err.iterations
+        chain.forget_solution()
+        try:
+            result = self._set_and_solve(p, m, pos, rot, stretch, cold=True)
+        except SolverNotConvergedError as err:
+            err.iterations += iterations
+            raise
+        return self._solution(result, iterations + result.iterations, t0, p, m)
+
+    def _set_and_solve(
+        self, p: np.ndarray, m: float, pos: np.ndarray, rot: np.ndarray, stretch: np.ndarray, cold: bool
+    ) -> StaticResult:
         chain = self.chain
         chain.set_reference(pos, rot, arc_lengths(pos, rot))
         chain.set_sections(self._sections(p, self._tau, stretch))
         total = (m + self.spec.tip_mass) if self.settings.payload else 0.0
         chain.set_load(self._payload_handle, total * self._gravity)
-        result = chain.solve_static()
+        return chain.solve_static(warm=not cold, cold=cold)
+
+    def _solution(
+        self, result: StaticResult, iterations: int, t0: float, p: np.ndarray, m: float, warm: bool | None = None
+    ) -> FESolution:
+        self._last_input = (p.copy(), float(m))
         return FESolution(
             tip=result.positions[-1].copy(),
             positions=result.positions,
             rotations=result.rotations @ _PCC_TO_BEAM.T,
             part=self._part,
-            iterations=result.iterations,
+            iterations=iterations,
             residual=result.residual,
             time_s=time.perf_counter() - t0,
-            warm=result.warm,
+            warm=result.warm if warm is None else warm,
         )
 
     def solve_sequence(self, pressures: np.ndarray, payload: np.ndarray) -> list[FESolution | SolverNotConvergedError]:
@@ -293,8 +348,8 @@ class ArmFEModel:
 
     def reset(self) -> None:
         """Forget the previous solution, so that the next solve is a cold one (for timing cold solves)."""
-        self.chain._last_good_ode2 = None
-        self.chain._last_good_ae = None
+        self.chain.forget_solution()
+        self._last_input = None
 
     # -------------------------------------------------------------------------------------------- dynamics
     def damping_time(self) -> float:

@@ -137,3 +137,12 @@ def test_step_response_settles_towards_static_and_eigenfrequencies():
     # the tip starts at the straight equilibrium and swings towards (and past) the new static tip
     swing = res.positions[:, 0] - start
     assert np.max(swing @ (static - start)) / np.linalg.norm(static - start) ** 2 > 0.8
+
+
+def test_continuation_path_gives_the_same_answer():
+    m = ArmFEModel(SPEC, FESettings(continuation_steps=4))
+    p = np.array([np.zeros(6), [150e3, 0, 0, 0, 150e3, 40e3], [0, 180e3, 0, 20e3, 0, 160e3]])
+    seq = m.solve_sequence(p, np.array([0.0, 0.3, 0.1]))
+    for k, s in enumerate(seq):
+        fresh = ArmFEModel(SPEC).solve(p[k], [0.0, 0.3, 0.1][k])
+        assert np.linalg.norm(s.tip - fresh.tip) < 1e-7
