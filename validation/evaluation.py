@@ -71,6 +71,30 @@ class EvaluationConfig:
                 raise ValueError(f"payload {to_g(m):g} g is outside [0, {to_g(self.fe_settings.max_payload):g}] g")
 
 
+class TaskwiseFE:
+    """The FE level for rollouts: batch row i is always solved on its own FE model.
+
+    A rollout moves every task a little per step, but neighbouring rows of a batch are different tasks far apart;
+    one shared FE model would warm-start each solve from another task's pose (and fall back to slow cold solves).
+    Keeping one model per row warm-starts every solve from the same task's previous step.
+    """
+
+    name = "fem"
+
+    def __init__(self, spec: ArmSpec, settings: FESettings | None = None) -> None:
+        self.spec = spec
+        self.settings = settings
+        self.models: list[FEModel] = []
+
+    def tip_position(self, pressures: np.ndarray, payload: np.ndarray) -> np.ndarray:
+        """Tip positions (B, 3) [m]; raises `SolverNotConvergedError` like `FEModel.tip_position`."""
+        p = np.asarray(pressures, dtype=float)
+        m = np.broadcast_to(np.asarray(payload, dtype=float), (len(p),))
+        while len(self.models) < len(p):
+            self.models.append(FEModel(self.spec, self.settings))
+        return np.concatenate([self.models[i].tip_position(p[i : i + 1], m[i : i + 1]) for i in range(len(p))])
+
+
 @dataclass(frozen=True)
 class TrackingRow:
     trajectory: str
@@ -158,7 +182,7 @@ def evaluate_controllers(
     jac_model: TorchLevel = reduced if config.jacobian_model == "reduced" else pcc  # type: ignore[assignment]
     plants: dict[str, FidelityLevel] = {}
     for name in config.plants:
-        plants[name] = reduced if name == "reduced" else FEModel(spec, config.fe_settings)  # type: ignore[assignment]
+        plants[name] = reduced if name == "reduced" else TaskwiseFE(spec, config.fe_settings)  # type: ignore[assignment]
     steps = env.episode_length
     rows: list[TrackingRow] = []
     tips: dict[tuple[str, str, str, float], np.ndarray] = {}

@@ -209,7 +209,6 @@ class Pipeline:
 
     def fe_curve(self, run: dict[str, Any]) -> list[dict[str, float]]:
         """Held-out MAE on the FE model of each saved checkpoint of one run (env steps, MAE [mm])."""
-        from fidelity_levels.fem import FEModel
         from training.evaluation import held_out_tasks
         from training.policy import build_actor, load_policy
 
@@ -220,7 +219,9 @@ class Pipeline:
             return hit["curve"]
         policy = load_policy(directory, self.spec)
         cfg = dataclasses.replace(policy.config, eval_targets_per_payload=self.config.fe_eval_targets_per_payload)
-        mdp = policy.mdp(FEModel(self.spec), self.spec)
+        from .evaluation import TaskwiseFE
+
+        mdp = policy.mdp(TaskwiseFE(self.spec), self.spec)
         tasks = held_out_tasks(mdp, cfg)  # targets reachable on the FE model itself
         checkpoints = sorted(directory.glob("model_*.pt"), key=_iteration)
         curve = []
