@@ -29,7 +29,7 @@ def bench_env_steps(quick: bool) -> dict[str, float]:
 
     Runs on the reduced level when a calibrated artifact exists (``softarm-out/calibrate/reduced`` or
     ``$SOFTARM_REDUCED``), else on PCC; ``env_steps_level_is_reduced`` says which (1 or 0). Episode resets, task
-    pool refreshes (IK solves) and logging are included; the policy is not.
+    pool refreshes (IK solves; not reached in quick mode) and logging are included; the policy is not.
     """
     from softarm_fem import default_arm
     from training.config import EnvConfig
@@ -41,7 +41,8 @@ def bench_env_steps(quick: bool) -> dict[str, float]:
     cfg = EnvConfig(num_envs=num_envs, task_pool_size=4096 if quick else 8192)
     env = SoftArmVecEnv(level, cfg, device="cpu", seed=0)
     g = torch.Generator().manual_seed(0)
-    steps = 2 * cfg.task_pool_refresh_interval if quick else 4 * cfg.task_pool_refresh_interval
+    # quick: fewer steps than one pool refresh (the reduced level runs ~5e3-2e4 queries/s on a 2-core CPU)
+    steps = 16 if quick else 2 * cfg.task_pool_refresh_interval
     actions = torch.rand((steps, num_envs, 6), generator=g) * 2 - 1
     with torch.inference_mode():
         env.step(actions[0])  # warm-up

@@ -228,3 +228,22 @@ class ReachMDP:
         m = self.random_payloads(n, generator) if payloads is None else payloads.to(self.device, self.dtype)
         targets = self.plant(self.random_pressures(n, generator), m).to(self.dtype)
         return Tasks(targets=targets, payloads=m, start_pressures=self.start_pressures(targets, m, generator))
+
+    def tasks_for(
+        self, targets: torch.Tensor, payloads: torch.Tensor, generator: torch.Generator | None = None
+    ) -> Tasks:
+        """Tasks for given targets (e.g. trajectory points), starting from this MDP's prior.
+
+        Args:
+            targets: Targets [m]. Shape: (batch, 3).
+            payloads: Payloads [kg]. Shape: (batch,).
+            generator: Random source for prior ``none`` (random starts); a CPU generator seeded 0 if omitted.
+        """
+        if generator is None:
+            generator = torch.Generator(device="cpu")
+            generator.manual_seed(0)
+        targets = torch.as_tensor(targets, dtype=self.dtype, device=self.device)
+        payloads = torch.as_tensor(payloads, dtype=self.dtype, device=self.device)
+        return Tasks(
+            targets=targets, payloads=payloads, start_pressures=self.start_pressures(targets, payloads, generator)
+        )

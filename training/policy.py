@@ -9,7 +9,13 @@ A policy directory (written by `training.runner.train`) holds::
     learning_curve.csv   env steps, wall seconds, held-out MAE [mm] (and .json)
     events.out.tfevents* TensorBoard logs from rsl-rl
 
-`load_policy(dir, spec)` refuses a directory written for another arm.
+`load_policy(dir, spec)` refuses a directory written for another arm. Running a policy on another level (issue 7,
+the sim-to-sim gap on ``fem``) uses exactly the training MDP::
+
+    policy = load_policy(run_dir, spec)
+    mdp = policy.mdp(FEModel(spec), spec)                   # same observation builder, action law, reward
+    result = policy.rollout(mdp, mdp.tasks_for(targets, payloads))
+    result.final_errors                                     # (batch,) [m]
 """
 
 from __future__ import annotations

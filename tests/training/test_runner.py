@@ -124,3 +124,36 @@ def test_first_crossings():
     steps, wall = first_crossings(curve)
     assert steps == {"10": 10, "5": 30} and wall == {"10": 1.0, "5": 3.0}
     assert first_crossings(curve[:2])[0]["5"] is None
+
+
+class _NumpyOnly:
+    """The stand-in plant seen through the numpy protocol only (as the FE level is)."""
+
+    name = "sag-numpy"
+
+    def __init__(self, level):
+        self.spec, self._level = level.spec, level
+
+    def tip_position(self, pressures, payload):
+        return self._level.tip_position(pressures, payload)
+
+
+def test_policy_runs_the_same_mdp_through_the_numpy_protocol(run, spec, sag_level):
+    policy = load_policy(run.directory, spec)
+    torch_mdp = policy.mdp(sag_level, spec)
+    numpy_mdp = policy.mdp(_NumpyOnly(sag_level), spec)
+    tasks = torch_mdp.tasks_for(
+        torch_mdp.sample_tasks(8, torch.Generator().manual_seed(2)).targets, torch.full((8,), 0.2)
+    )
+    a, b = policy.rollout(torch_mdp, tasks), policy.rollout(numpy_mdp, tasks)
+    torch.testing.assert_close(a.errors, b.errors)
+
+
+def test_policy_runs_on_the_fe_ground_truth(run, spec):
+    from fidelity_levels import FEModel
+
+    policy = load_policy(run.directory, spec)
+    mdp = policy.mdp(FEModel(spec), spec)
+    targets = torch.tensor([[0.05, 0.0, -0.33], [0.0, -0.06, -0.32]], dtype=torch.float64)
+    result = policy.rollout(mdp, mdp.tasks_for(targets, torch.tensor([0.0, 0.3])), steps=3)
+    assert result.errors.shape == (4, 2) and torch.all(torch.isfinite(result.errors))
