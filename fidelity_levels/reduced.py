@@ -84,13 +84,13 @@ PHYSICS_PARAMETERS = (
 class ReducedConfig:
     """Structure of the reduced model and how it is fitted."""
 
-    points_per_arc: int = 6  # [-] backbone points per active arc (the elastica's elements per module)
+    points_per_arc: int = 4  # [-] backbone points per active arc (the elastica's elements per module)
     points_per_passive: int = 1  # [-] points per passive end section and on the connector
-    sag_iterations: int = 5  # [-] fixed-point passes of the elastica (1: small-deflection sag on the PCC shape)
+    sag_iterations: int = 4  # [-] fixed-point passes of the elastica (1: small-deflection sag on the PCC shape)
     relaxation: float = 0.5  # [-] initial relaxation of the fixed-point passes (then Aitken-adapted per sample)
-    physics_fit_samples: int = 3000  # [-] converged training samples used by least_squares (a random subset)
-    hidden: tuple[int, ...] = (96, 96, 96)  # [-] MLP hidden widths
-    steps: int = 6000  # [-] Adam steps of the residual MLP
+    physics_fit_samples: int = 1500  # [-] converged training samples used by least_squares (a random subset)
+    hidden: tuple[int, ...] = (64, 64, 64)  # [-] MLP hidden widths
+    steps: int = 3000  # [-] Adam steps of the residual MLP
     batch_size: int = 512  # [-] samples per Adam step
     learning_rate: float = 3e-3  # [-] peak learning rate (cosine decay to 2 % of it)
     weight_decay: float = 1e-6  # [-] AdamW weight decay
@@ -242,20 +242,28 @@ class ReducedModel(nn.Module):
         self, pressures: torch.Tensor, payload: torch.Tensor, params: torch.Tensor | None = None
     ) -> torch.Tensor:
         """PCC + calibrated elastica sag, tip (B, 3) [m]; `params` overrides the fitted physics parameters."""
-        return self.physics_backbone_torch(pressures, payload, params)[:, -1]
+        return self._physics(pressures, payload, params, tip_only=True)
 
     def physics_backbone_torch(
         self, pressures: torch.Tensor, payload: torch.Tensor, params: torch.Tensor | None = None
     ) -> torch.Tensor:
         """PCC + calibrated elastica sag, backbone points (B, N, 3) [m] from the base to the tip."""
+        return self._physics(pressures, payload, params, tip_only=False)
+
+    def _physics(
+        self, pressures: torch.Tensor, payload: torch.Tensor, params: torch.Tensor | None, tip_only: bool
+    ) -> torch.Tensor:
         cfg = self.config
         dtype = pressures.dtype
         theta = (self.physics if params is None else params).to(dtype)
         lengths = chamber_lengths(pressures, self.spec)  # (B, 6) [m]
         x0 = pcc_points(lengths, self.spec, cfg.points_per_arc, cfg.points_per_passive)  # (B, N, 3)
-        # component-major layout (B, 3, E): sums over components and cross products stay contiguous and cheap
-        chords0 = (x0[:, 1:] - x0[:, :-1]).transpose(1, 2).contiguous()  # (B, 3, E) reference chords [m]
-        ds = torch.sqrt((chords0 * chords0).sum(1, keepdim=True))  # (B, 1, E) [m] actuated element lengths
+        # struct-of-arrays: every vector field is three contiguous (B, E) tensors, one per world component, so that
+        # the loop below is plain contiguous elementwise work (no strided slices, stacks or tiny matmuls)
+        d0 = x0[:, 1:] - x0[:, :-1]
+        c0 = [d0[..., i].contiguous() for i in range(3)]  # reference chords [m]
+        ds = torch.sqrt(c0[0] * c0[0] + c0[1] * c0[1] + c0[2] * c0[2])  # (B, E) [m] actuated element lengths
+        inv_ds = 1.0 / ds
         # module mean stretch -> tangent-modulus ratio E_t(1) / E_t(lambda) and the calibrated compliance scales
         rest = torch.as_tensor([s.active_length for s in self.spec.segments], dtype=dtype, device=pressures.device)
         lam = lengths.reshape(-1, 2, CHAMBERS_PER_SEGMENT).mean(-1) / rest  # (B, 2)
@@ -264,55 +272,61 @@ class ReducedModel(nn.Module):
         scale_arc = torch.exp(theta[[0, 2]] + theta[[1, 3]] * (lam - 1.0))  # (B, 2)
         scale = torch.cat([scale_arc, torch.exp(theta[4]) * ones, 0.0 * ones], dim=1)[:, self.group]  # (B, E)
         ratio = torch.cat([modulus_ratio, ones, 0.0 * ones], dim=1)[:, self.group]  # (B, E), rigid connector: 0
-        c_ei = (self.inv_ei.to(dtype) * scale * ratio)[:, None] * ds  # (B, 1, E) [1/(N m)] bending
-        c_gj = (self.inv_gj.to(dtype) * scale)[:, None] * ds  # torsion
-        c_ea = (self.inv_ea.to(dtype) * torch.exp(theta[6]) * ratio)[:, None] * ds  # [m/N] extension
-        c_ga = (self.inv_ga.to(dtype) * torch.exp(theta[7]) * (ratio > 0))[:, None] * ds  # shear
-        g = self.gravity.to(dtype)  # (3,) [m/s^2]
+        c_ei = self.inv_ei.to(dtype) * scale * ratio * ds  # (B, E) [1/(N m)] bending
+        c_gj = self.inv_gj.to(dtype) * scale * ds  # torsion
+        c_ea = self.inv_ea.to(dtype) * torch.exp(theta[6]) * ratio * ds  # [m/N] extension
+        c_ga = self.inv_ga.to(dtype) * torch.exp(theta[7]) * (ratio > 0) * ds  # shear
+        c_twist, c_stretch = c_gj - c_ei, c_ea - c_ga
+        g = [float(v) for v in self.spec.mounting.gravity]  # [m/s^2]
         # every load is a mass times g: loads at the element middles (self-weight, connector) and at the tip
         m_el = torch.exp(theta[5]) * self.element_mass.to(dtype)  # (E,) [kg]
-        m_tip = (payload.to(dtype) + self.spec.tip_mass)[:, None, None]  # (B, 1, 1) [kg]
+        m_tip = (payload.to(dtype) + self.spec.tip_mass)[:, None]  # (B, 1) [kg]
         m_after = m_el.sum() - torch.cumsum(m_el, 0)  # (E,) mass on the elements k > j
-        carried = m_after + m_tip  # (B, 1, E) [kg] carried through each element's middle
+        carried = m_after + m_tip  # (B, E) [kg] carried through each element's middle
         # the force through an element, for its extension and shear: its own load acts at its middle
-        force = (carried + 0.5 * m_el) * g[None, :, None]  # (B, 3, E) [N]
-        force_ga = force * c_ga
-        inv_ds = 1.0 / ds
-        c_twist = c_gj - c_ei
-        c_stretch = c_ea - c_ga
-        skew_gt = _skew(g).T.contiguous()  # moment = skew_gt @ lever  <=>  M = r x g
-        chords = chords0
-        phi = torch.zeros_like(chords0)
-        omega = torch.full_like(ds[:, :, :1], cfg.relaxation)  # (B, 1, 1) Aitken relaxation factor per sample
-        r_prev = None
+        carried_mid = carried + 0.5 * m_el
+        force = [carried_mid * gi for gi in g]  # (B, E) each [N]
+        force_ga = [f * c_ga for f in force]
+        chords = c0
+        phi = [torch.zeros_like(ds) for _ in range(3)]
+        omega = torch.full_like(ds[:, :1], cfg.relaxation)  # (B, 1) Aitken relaxation factor per sample
+        r_prev: list[torch.Tensor] | None = None
         for _ in range(cfg.sag_iterations):
-            cum = torch.cumsum(chords, 2)  # (B, 3, E) element ends, relative to the base
-            xm = cum - 0.5 * chords  # element middles
-            mx = m_el * xm
-            mx_after = mx.sum(2, keepdim=True) - torch.cumsum(mx, 2)
-            # M_j = sum_{k > j} (x_k - x_j) x m_k g  =  r_j x g, r_j the mass-weighted lever arm [kg m]
-            lever = mx_after + m_tip * cum[:, :, -1:] - carried * xm
-            moment = skew_gt @ lever  # (B, 3, E) [N m]
-            t = chords * inv_ds
-            m_t = (moment * t).sum(1, keepdim=True)
-            phi_new = moment * c_ei + t * (m_t * c_twist)
+            cum = [torch.cumsum(c, 1) for c in chords]  # element ends, relative to the base
+            tip = [c[:, -1:] for c in cum]
+            lever = []
+            for c, e, x_tip in zip(chords, cum, tip, strict=True):
+                xm = e - 0.5 * c  # element middles
+                mx = m_el * xm
+                # r_j = sum_{k > j} m_k (x_k - x_j) + m_tip (x_tip - x_j): the mass-weighted lever arm [kg m]
+                lever.append(
+                    torch.addcmul(
+                        mx.sum(1, keepdim=True) - torch.cumsum(mx, 1) + m_tip * x_tip, carried, xm, value=-1.0
+                    )
+                )
+            moment = _cross_const(lever, g)  # M_j = r_j x g [N m]
+            t = [c * inv_ds for c in chords]
+            m_t = (moment[0] * t[0] + moment[1] * t[1] + moment[2] * t[2]) * c_twist
+            # r = F(phi) - phi with F(phi) = M c_ei + t (t . M) (c_gj - c_ei)
+            r = [torch.addcmul(torch.addcmul(-p, m, c_ei), ti, m_t) for m, ti, p in zip(moment, t, phi, strict=True)]
             # relaxed fixed-point step with Aitken's dynamic relaxation (Irons & Tuck 1969), per sample:
             # omega_k = -omega_{k-1} r_{k-1} . (r_k - r_{k-1}) / |r_k - r_{k-1}|^2
-            r = phi_new - phi
             if r_prev is not None:
-                dr = r - r_prev
-                num = (r_prev * dr).sum((1, 2), keepdim=True)
-                den = (dr * dr).sum((1, 2), keepdim=True)
-                omega = torch.where(den > 0, -omega * num / den.clamp_min(1e-300), omega).clamp(0.05, 1.5)
-            phi = phi + omega * r
+                dr = [a - b for a, b in zip(r, r_prev, strict=True)]
+                num = sum((b * d).sum(1, keepdim=True) for b, d in zip(r_prev, dr, strict=True))
+                den = sum((d * d).sum(1, keepdim=True) for d in dr)
+                omega = torch.where(den > 0, -omega * num / den.clamp_min(1e-30), omega).clamp(0.05, 1.5)
+            phi = [torch.addcmul(p, omega, ri) for p, ri in zip(phi, r, strict=True)]  # phi + omega r
             r_prev = r
-            big_phi = torch.cumsum(phi, 2) - 0.5 * phi  # accumulated rotation at each element's middle
-            rotated = _rotate(big_phi, chords0)
+            # deformed chords: the reference chords turned by the rotation accumulated up to each element's middle
+            rotated = _rotate_soa([torch.cumsum(p, 1) - 0.5 * p for p in phi], c0)
             # extension along the deformed tangent and shear across it, from the force the element carries
-            t_new = rotated * inv_ds
-            n_ax = (force * t_new).sum(1, keepdim=True)
-            chords = rotated + t_new * (n_ax * c_stretch) + force_ga
-        x = torch.cumsum(chords, 2).transpose(1, 2) + x0[:, :1]  # (B, E, 3)
+            t_new = [c * inv_ds for c in rotated]
+            n_ax = (force[0] * t_new[0] + force[1] * t_new[1] + force[2] * t_new[2]) * c_stretch
+            chords = [torch.addcmul(c + fg, tn, n_ax) for c, tn, fg in zip(rotated, t_new, force_ga, strict=True)]
+        if tip_only:
+            return torch.stack([c.sum(1) for c in chords], -1) + x0[:, 0]  # (B, 3)
+        x = torch.stack([torch.cumsum(c, 1) for c in chords], -1) + x0[:, :1]  # (B, E, 3)
         return torch.cat([x0[:, :1], x], 1)
 
     # ------------------------------------------------------------------------------------------------------------
@@ -442,36 +456,34 @@ def pcc_points(lengths: torch.Tensor, spec: ArmSpec, points_per_arc: int, points
     return torch.cat(points, 1)
 
 
-def _skew(g: torch.Tensor) -> torch.Tensor:
-    """S (3, 3) with r @ S = r x g for row vectors r."""
-    z = torch.zeros((), dtype=g.dtype, device=g.device)
-    # (r x g)_i = sum_k r_k S_ki; r x g = (r1 g2 - r2 g1, r2 g0 - r0 g2, r0 g1 - r1 g0)
-    return torch.stack(
-        [
-            torch.stack([z, -g[2], g[1]]),
-            torch.stack([g[2], z, -g[0]]),
-            torch.stack([-g[1], g[0], z]),
-        ]
-    )
+def _cross_const(r: list[torch.Tensor], g: list[float]) -> list[torch.Tensor]:
+    """r x g for a field r (three (B, E) tensors) and a constant vector g; zero components of g cost nothing."""
+
+    def term(a: torch.Tensor, ga: float, b: torch.Tensor, gb: float) -> torch.Tensor:
+        # a * ga - b * gb
+        if ga == 0.0:
+            return b * -gb
+        if gb == 0.0:
+            return a * ga
+        return a * ga - b * gb
+
+    return [term(r[1], g[2], r[2], g[1]), term(r[2], g[0], r[0], g[2]), term(r[0], g[1], r[1], g[0])]
 
 
-def _cross(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    """Cross product along dim 1 of (B, 3, E) tensors."""
-    a0, a1, a2 = a.unbind(1)
-    b0, b1, b2 = b.unbind(1)
-    return torch.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], 1)
+def _rotate_soa(k: list[torch.Tensor], v: list[torch.Tensor]) -> list[torch.Tensor]:
+    """Rotate the vector field v by the rotation-vector field k (Rodrigues), both as three (B, E) tensors.
 
-
-def _rotate(rotvec: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
-    """Rotate vectors v (B, 3, E) by rotation vectors (B, 3, E) (Rodrigues), smooth at zero rotation."""
-    ang2 = (rotvec * rotvec).sum(1, keepdim=True)
-    small = ang2 < 1e-8
-    ang = torch.sqrt(torch.where(small, torch.ones_like(ang2), ang2))
-    # sin(a)/a and (1 - cos a)/a^2 with their series near 0
-    s = torch.where(small, 1.0 - ang2 / 6.0, torch.sin(ang) / ang)
-    c = torch.where(small, 0.5 - ang2 / 24.0, (1.0 - torch.cos(ang)) / (ang * ang))
-    kxv = _cross(rotvec, v)
-    return v + s * kxv + c * _cross(rotvec, kxv)
+    v' = v cos(a) + sinc(a) (k x v) + (1 - cos a)/a^2 (k . v) k, a = |k|; smooth, with finite gradients, at a = 0.
+    """
+    ang2 = k[0] * k[0] + k[1] * k[1] + k[2] * k[2]
+    ang = torch.sqrt(ang2 + 1e-30)  # the offset keeps d|k|/dk finite at k = 0
+    sinc = torch.sinc(ang * (1.0 / math.pi))  # sin(a)/a
+    half = torch.sinc(ang * (0.5 / math.pi))
+    c = 0.5 * half * half  # (1 - cos a)/a^2
+    cos = 1.0 - c * ang2
+    ckv = c * (k[0] * v[0] + k[1] * v[1] + k[2] * v[2])
+    kxv = (k[1] * v[2] - k[2] * v[1], k[2] * v[0] - k[0] * v[2], k[0] * v[1] - k[1] * v[0])
+    return [torch.addcmul(torch.addcmul(vi * cos, sinc, ci), ckv, ki) for vi, ci, ki in zip(v, kxv, k, strict=True)]
 
 
 # ----------------------------------------------------------------------------------------------------------------
@@ -506,13 +518,17 @@ def fit_reduced(
     Returns:
         the fitted model (CPU, float64 buffers, float32 MLP) and the report of what each stage bought.
     """
-    with _torch_threads(threads):
+    with torch_threads(threads):
         return _fit(spec, data, config or ReducedConfig(), progress)
 
 
 @contextlib.contextmanager
-def _torch_threads(n: int | None) -> Iterator[None]:
-    # small tensors: one intra-op thread is as fast on an idle machine and far faster on a busy one
+def torch_threads(n: int | None) -> Iterator[None]:
+    """Run a block with `n` torch intra-op threads (None: unchanged), restoring the setting afterwards.
+
+    The reduced model's tensors are small, (batch, ~15 elements): one thread is as fast as two on an idle machine
+    and many times faster on a busy one (measured: 2 threads under load were 10-30x slower than 1).
+    """
     if n is None:
         yield
         return
@@ -558,7 +574,10 @@ def _fit(spec: ArmSpec, data: SweepResult, cfg: ReducedConfig, progress: bool) -
     def residuals(th: np.ndarray) -> np.ndarray:
         return ((physics_tip(th, sub) - tip[sub]) * 1e3).ravel()  # [mm]: well-scaled for the solver
 
-    sol = least_squares(residuals, np.zeros(len(PHYSICS_PARAMETERS)), method="trf", x_scale=1.0, diff_step=1e-4)
+    # log-scales within e^+-5 and slopes within +-10: physical parameters, not free fitting knobs
+    bounds = (np.full(len(PHYSICS_PARAMETERS), -5.0), np.full(len(PHYSICS_PARAMETERS), 5.0))
+    bounds[0][[1, 3]], bounds[1][[1, 3]] = -10.0, 10.0
+    sol = least_squares(residuals, np.zeros(len(PHYSICS_PARAMETERS)), method="trf", bounds=bounds, diff_step=1e-4)
     model.physics.copy_(torch.as_tensor(sol.x))
     physics_seconds = time.perf_counter() - t0
     physics_mae = mean_error(physics_tip(None, val), tip[val])

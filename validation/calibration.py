@@ -28,7 +28,7 @@ import numpy as np
 import torch
 
 from fidelity_levels.pcc import PCCModel
-from fidelity_levels.reduced import FitReport, ReducedConfig, ReducedModel, fit_reduced
+from fidelity_levels.reduced import FitReport, ReducedConfig, ReducedModel, fit_reduced, torch_threads
 from fidelity_levels.sweep import (
     PlantFactory,
     SampleDesign,
@@ -51,9 +51,9 @@ EVAL_PAYLOADS = (0.0, 0.1, 0.2, 0.3)  # [kg] the paper's loads
 class CalibrationConfig:
     """What `softarm calibrate` generates and fits."""
 
-    samples: int = 2048  # [-] Sobol training samples (plus the anchor samples)
+    samples: int = 1024  # [-] Sobol training samples (plus the anchor samples); ~0.1 mm held-out MAE already
     payload_range: tuple[float, float] = (0.0, 0.4)  # [kg] training payloads, wider than the 0-300 g evaluated
-    n_per_anchor: int = 2  # [-] training samples around each anchor pressure set
+    n_per_anchor: int = 1  # [-] training samples around each anchor pressure set
     anchor_spread: float = 0.04  # [-] std of the anchor perturbation, fraction of the pressure range
     anchor_every: int = 1  # [-] use every k-th trajectory point as an anchor (1: all 100 points)
     trajectory_every: int = 1  # [-] evaluate every k-th trajectory point (1: all 50 per trajectory)
@@ -426,7 +426,8 @@ def write_outputs(result: CalibrationResult, out: str | Path, json_path: str | P
 
 # ----------------------------------------------------------------------------------------------------------------
 def bench_reduced(quick: bool) -> dict[str, float]:
-    """`reduced_forward_per_s`: reduced-model tips/s (batch 4,096, float32 torch, CPU, default structure), and
+    """`reduced_forward_per_s`: reduced-model tips/s (batch 4,096, float32 torch, CPU, one torch thread, default
+    structure), and
     `fe_samples_per_s`: FE samples/s of a Sobol sweep on the default local pool (one worker per core), timed after
     the pool and its warm FE models are up (`fe_pool_startup_s` is that one-off cost)."""
     import tempfile
@@ -443,7 +444,7 @@ def bench_reduced(quick: bool) -> dict[str, float]:
     lower, upper = (torch.as_tensor(b, dtype=torch.float32) for b in spec.pressure_bounds)
     p = lower + torch.rand(batch, 6, generator=g) * (upper - lower)
     m = torch.rand(batch, generator=g) * 0.4
-    with torch.no_grad():
+    with torch.no_grad(), torch_threads(1):
         forward = best_rate(lambda: model.tip_position_torch(p, m), batch, repeats=3 if quick else 5)
 
     n = 64 if quick else 256
