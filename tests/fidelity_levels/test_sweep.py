@@ -222,3 +222,24 @@ def test_dask_local_cluster_equals_serial(tmp_path):
         with make_executor(scheduler=cluster.scheduler_address) as ex:
             dasked, _ = _sweep(tmp_path / "dask", executor=ex)
     _assert_same(dasked, serial)
+
+
+def test_interrupted_fe_sweep_resumes_to_the_same_tips(tmp_path):
+    """The real Exudyn plant warm-starts from its previous solve, so a resumed chunk starts elsewhere: tips agree to
+    the solver tolerance rather than bitwise."""
+    pytest.importorskip("exudyn")
+    from fidelity_levels.sweep import default_plant_factory
+
+    p, m = design_samples(SPEC, SampleDesign(n_sobol=12, seed=5))
+    kw = dict(plant_factory=default_plant_factory, executor=SerialExecutor(), chunk_size=4, progress=False)
+    reference, _ = run_sweep(tmp_path / "ref", SPEC, p, m, **kw)
+
+    def interrupt(k: int) -> None:
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_sweep(tmp_path / "cut", SPEC, p, m, on_chunk=interrupt, **kw)
+    resumed, stats = run_sweep(tmp_path / "cut", SPEC, p, m, **kw)
+    assert stats.solved_chunks == 2
+    assert reference.converged.all() and resumed.converged.all()
+    np.testing.assert_allclose(resumed.tip, reference.tip, rtol=0, atol=1e-7)  # [m]
