@@ -684,16 +684,20 @@ class BeamChain:
         sections = list(sections)
         if len(sections) != self.n_elements:
             raise ValueError(f"need one section per element ({self.n_elements}), got {len(sections)}")
-        for old, new in zip(self.sections, sections, strict=True):
+        for new in set(sections):
             new.validate()
+        for old, new in zip(self.sections, sections, strict=True):
             if new.mass_per_length != old.mass_per_length:
                 raise ValueError("set_sections cannot change the mass per length (gravity loads are assembled)")
         mbs = self.mbs
+        built: dict[BeamSection, exu.BeamSection] = {}  # a chain has only a few distinct sections
         for e, old, sec in zip(self._elements, self.sections, sections, strict=True):
             if sec == old:
                 continue
             if self.formulation == "ge_beam":
-                mbs.SetObjectParameter(e, "sectionData", self._exudyn_section(sec))
+                if sec not in built:
+                    built[sec] = self._exudyn_section(sec)
+                mbs.SetObjectParameter(e, "sectionData", built[sec])
             else:
                 mbs.SetObjectParameter(e, "bendingStiffness", sec.EI)
                 mbs.SetObjectParameter(e, "axialStiffness", sec.EA)
