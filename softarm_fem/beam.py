@@ -61,7 +61,9 @@ class BeamSection:
     GJ: float  # [N m^2] torsional stiffness, GE beam only
     mass_per_length: float  # [kg/m] rho A
     rotary_inertia_per_length: float = 0.0  # [kg m] rho I about a transverse axis (polar: twice), GE beam dynamics
-    damping_time: float = 0.0  # [s] Kelvin-Voigt time constant tau: sectional damping matrix D = tau C
+    damping_time: float = 0.0  # [s] Kelvin-Voigt time constant tau of the bending/torsion rates (GE beam: see
+    # BeamChain._add_dampers; ANCF cable: its bendingDamping/axialDamping = tau EI, tau EA). Fixed at build: a
+    # chain built without damping cannot get it later
 
     def validate(self) -> None:
         for name in ("EA", "GA", "EI", "GJ"):
@@ -378,6 +380,39 @@ class BeamChain:
                 marker = mbs.AddMarker(ei.MarkerBodyMass(bodyNumber=obj))
                 mbs.AddLoad(ei.LoadMassProportional(markerNumber=marker, loadVector=list(self.gravity)))
         self._clamp()
+        self._dampers: list = []
+        if self.formulation == "ge_beam" and any(sec.damping_time > 0 for sec in self.sections):
+            self._add_dampers()
+
+    def _damper_matrix(self, k: int) -> np.ndarray:
+        sec = self.sections[k]
+        # Kelvin-Voigt on the curvature rates: m = tau (GJ, EI, EI) kappa_dot, kappa ~ relative rotation / L
+        d = np.zeros((6, 6))
+        d[3:, 3:] = np.diag([sec.GJ, sec.EI, sec.EI]) * sec.damping_time / float(self._lengths[k])
+        return d
+
+    def _add_dampers(self) -> None:
+        """Material damping of the GE beam. Exudyn 1.13.6's `ObjectBeamGeometricallyExact` ignores the section's
+        damping matrix (measured: identical free vibration with and without it), so each element gets a parallel
+        rotational damper between its two nodes (`ObjectConnectorRigidBodySpringDamper`, intrinsic SE(3)
+        formulation: no stiffness, no damping of rigid motions). Only the bending and torsion rates are damped;
+        axial and shear modes lie orders of magnitude higher and are left to the integrator's numerical damping.
+        Verified: a cantilever's first mode decays with zeta = tau omega_1 / 2 (tests/softarm_fem/test_beam.py).
+        """
+        mbs = self.mbs
+        for k in range(self.n_elements):
+            m0 = mbs.AddMarker(ei.MarkerNodeRigid(nodeNumber=self._nodes[k]))
+            m1 = mbs.AddMarker(ei.MarkerNodeRigid(nodeNumber=self._nodes[k + 1]))
+            self._dampers.append(
+                mbs.AddObject(
+                    ei.ObjectConnectorRigidBodySpringDamper(
+                        markerNumbers=[m0, m1],
+                        stiffness=np.zeros((6, 6)),
+                        damping=self._damper_matrix(k),
+                        useIntrinsicFormulation=True,
+                    )
+                )
+            )
 
     @staticmethod
     def _exudyn_section(sec: BeamSection) -> exu.BeamSection:
@@ -385,7 +420,7 @@ class BeamChain:
         # strains (axial, shear y, shear z) and curvatures (torsion, bending about y, bending about z)
         stiffness = np.diag([sec.EA, sec.GA, sec.GA, sec.GJ, sec.EI, sec.EI])
         bs.stiffnessMatrix = stiffness
-        bs.dampingMatrix = sec.damping_time * stiffness
+        # no bs.dampingMatrix: Exudyn 1.13.6's GE beam ignores it; damping comes from `_add_dampers`
         bs.massPerLength = sec.mass_per_length
         j = sec.rotary_inertia_per_length
         bs.inertia = np.diag([2.0 * j, j, j])
@@ -704,6 +739,8 @@ class BeamChain:
                 mbs.SetObjectParameter(e, "bendingDamping", sec.damping_time * sec.EI)
                 mbs.SetObjectParameter(e, "axialDamping", sec.damping_time * sec.EA)
         self.sections = sections
+        for k, d in enumerate(self._dampers):
+            mbs.SetObjectParameter(d, "damping", self._damper_matrix(k))
 
     # ------------------------------------------------------------------------------------------------ statics
     def _attempt(

@@ -16,8 +16,10 @@ Modelling choices (each one moves the answer; they are explicit here and switcha
   what gravity and payload perturb, the pressures being held. ``"rest"`` uses 4 mu everywhere. Passive sections
   are never stretched: 4 mu. Shear modulus mu.
 - The payload (plus the spec's `tip_mass`) hangs at the tip: a dead force m g along the spec's gravity.
-- Damping for dynamic runs: Kelvin-Voigt, D = tau C, with tau = 2 zeta / omega_1 so that the first bending mode
-  of the unloaded straight arm has the spec's damping ratio zeta.
+- Damping for dynamic runs: Kelvin-Voigt on the bending/torsion rates, m = tau (EI, GJ) kappa_dot, with
+  tau = 2 zeta / omega_1 so that the first bending mode of the unloaded straight arm has the spec's damping ratio
+  zeta (stiffness-proportional: higher modes are damped more). Exudyn's GE beam ignores a section damping
+  matrix, so `BeamChain` adds a rotational damper per element (see `BeamChain._add_dampers`).
 """
 
 from __future__ import annotations
@@ -43,6 +45,9 @@ from .chamber import chamber_stretches
 from .kinematics import PARTS, backbone
 from .sections import SectionProperties, section_properties
 from .spec import CHAMBERS_PER_SEGMENT, ArmSpec, validate_payload
+
+MAX_DYNAMIC_STEP = 2.5e-3  # [s] measured on the default arm: at 3 ms a planar step response drifts 0.06 mm out
+# of plane, at 5 ms by millimetres; at <= 2.5 ms the drift is < 1e-5 mm and the tip differs from 1 ms by < 0.1 mm
 
 # element frames: the GE beam's axis is its local x, the PCC frames' tangent is their local z; the cyclic
 # permutation (x, y, z)_beam = (z, x, y)_pcc is a proper rotation, so R_beam = R_pcc @ _PCC_TO_BEAM
@@ -382,6 +387,11 @@ class ArmFEModel:
         """
         if self.settings.formulation != "ge_beam":
             raise ValueError("dynamic runs use the GE beam (formulation 'ge_beam')")
+        if not (0.0 < step_size <= MAX_DYNAMIC_STEP):
+            raise ValueError(
+                f"step size {step_size * 1e3:g} ms is outside (0, {MAX_DYNAMIC_STEP * 1e3:g}] ms: larger steps let the "
+                "implicit integrator drift out of the bending plane on this arm (measured: mm at 5 ms)"
+            )
         if not schedule or schedule[0][0] != 0.0:
             raise ValueError("the pressure schedule must start at t = 0 s")
         times = [float(t) for t, _ in schedule] + [float(duration)]

@@ -153,3 +153,24 @@ def test_rotated_clamp_rotates_a_stress_free_ge_beam_rigidly():
     assert np.max(np.abs(ancf.positions - pos @ q.T)) > 1e-3
     with pytest.raises(ValueError, match="rotation"):
         BeamChain(pos, rot, SECTION, clamp_rotation=2.0 * np.eye(3))
+
+
+def test_kelvin_voigt_damping_gives_the_modal_damping_ratio():
+    # stiffness-proportional damping D = tau C damps mode 1 with zeta = tau omega_1 / 2
+    pos, rot = straight(8)
+    zeta = 0.05
+    sec = BeamSection(EA=1e4, GA=1e4, EI=1.0, GJ=1.0, mass_per_length=1.0, rotary_inertia_per_length=1e-5)
+    omega = 2 * math.pi * float(BeamChain(pos, rot, sec).eigenfrequencies(1)[0])
+    damped = BeamSection(**{**sec.__dict__, "damping_time": 2 * zeta / omega})
+    chain = BeamChain(pos, rot, damped, gravity=(0.0, 0.0, -0.01))
+    period = 2 * math.pi / omega
+    res = chain.run_dynamic(3.0 * period, period / 200.0, from_rest=True)
+    z = res.positions[:, 0, 2]
+    static = BeamChain(pos, rot, damped, gravity=(0.0, 0.0, -0.01)).solve_static().tip[2]
+    d = z - static
+    peaks = [i for i in range(1, len(d) - 1) if d[i] > d[i - 1] and d[i] >= d[i + 1] and d[i] > 0]
+    ratio = d[peaks[1]] / d[peaks[0]]
+    measured = math.log(1 / ratio) / math.sqrt(4 * math.pi**2 + math.log(1 / ratio) ** 2)
+    # the released cantilever is mode-1 dominated (higher modes are damped ~ omega_n, i.e. >= 6x more); the
+    # generalized-alpha scheme adds numerical damping of order (omega h)^3 ~ 3e-5 at 200 steps per period: 10 %
+    assert abs(measured - zeta) < 0.1 * zeta

@@ -129,7 +129,7 @@ def test_step_response_settles_towards_static_and_eigenfrequencies():
     m = ArmFEModel(SPEC)
     f = m.eigenfrequencies(POSE, 0.3, count=2)
     assert 0.3 < f[0] < 5.0 and abs(f[1] - f[0]) / f[0] < 0.05  # near-degenerate pair of first bending modes
-    res = m.step_response([(0.0, np.zeros(6)), (0.05, POSE)], 0.3, duration=0.6, step_size=5e-3)
+    res = m.step_response([(0.0, np.zeros(6)), (0.05, POSE)], 0.3, duration=0.6, step_size=2.5e-3)
     assert res.positions.shape == (len(res.time), 1, 3)
     assert np.all(np.diff(res.time) > 0) and res.time[-1] == pytest.approx(0.6, abs=1e-9)
     static = m.solve(POSE, 0.3).tip
@@ -137,6 +137,9 @@ def test_step_response_settles_towards_static_and_eigenfrequencies():
     # the tip starts at the straight equilibrium and swings towards (and past) the new static tip
     swing = res.positions[:, 0] - start
     assert np.max(swing @ (static - start)) / np.linalg.norm(static - start) ** 2 > 0.8
+    assert np.max(np.abs(res.positions[:, 0, 1])) < 1e-6  # a planar step stays in its plane
+    with pytest.raises(ValueError, match="step size 5 ms"):
+        m.step_response([(0.0, POSE)], 0.3, duration=0.1, step_size=5e-3)
 
 
 def test_continuation_path_gives_the_same_answer():
