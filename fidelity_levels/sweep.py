@@ -587,6 +587,7 @@ def run_sweep(
     chunk_size: int = 128,
     progress: bool = True,
     on_chunk: Callable[[int], None] | None = None,
+    max_in_flight: int = 256,
 ) -> tuple[SweepResult, SweepStats]:
     """Solve every sample not yet on disk, chunk by chunk, and return the whole dataset.
 
@@ -602,6 +603,7 @@ def run_sweep(
         chunk_size: samples per task [-].
         progress: show a rich progress bar.
         on_chunk: called with each chunk index after it is stored (hooks for reports and tests).
+        max_in_flight: chunks submitted but not yet stored, at most (keep it a few times the worker count).
 
     Returns:
         (the dataset, what this call did).
@@ -615,8 +617,8 @@ def run_sweep(
         raise ValueError(f"payload has {len(m)} samples but pressures {len(p)}")
     if np.any(~np.isfinite(m) | (m < 0)):
         raise ValueError("payload [kg] must be finite and >= 0")
-    if chunk_size < 1:
-        raise ValueError(f"chunk_size = {chunk_size} must be >= 1")
+    if chunk_size < 1 or max_in_flight < 1:
+        raise ValueError(f"chunk_size = {chunk_size} and max_in_flight = {max_in_flight} must be >= 1")
     manifest = build_manifest(spec, settings, plant_factory, p, m, chunk_size, design)
     ds = SweepDataset.create_or_open(root, manifest, p, m)
     todo = ds.missing_chunks()
@@ -625,7 +627,7 @@ def run_sweep(
     if todo:
         with contextlib.ExitStack() as stack:
             ex = executor if executor is not None else stack.enter_context(make_executor())
-            worker_seconds = _drive(ds, spec, settings, plant_factory, ex, todo, progress, on_chunk)
+            worker_seconds = _drive(ds, spec, settings, plant_factory, ex, todo, progress, on_chunk, max_in_flight)
     stats = SweepStats(
         solved_chunks=len(todo),
         solved_samples=sum(ds.chunk_slice(k).stop - ds.chunk_slice(k).start for k in todo),
@@ -644,27 +646,37 @@ def _drive(
     todo: list[int],
     progress: bool,
     on_chunk: Callable[[int], None] | None,
+    max_in_flight: int,
 ) -> float:
-    futures: dict[cf.Future, int] = {}
+    # a sliding window of submitted chunks: a 10^6-sample sweep never queues every task (and its inputs) at once
+    pending: dict[cf.Future, int] = {}
+    queue = list(reversed(todo))
     worker_seconds = 0.0
     bar = _progress(progress)
+
+    def submit() -> None:
+        while queue and len(pending) < max_in_flight:
+            k = queue.pop()
+            sl = ds.chunk_slice(k)
+            pending[ex.submit(solve_chunk, spec, settings, plant_factory, ds.pressures[sl], ds.payload[sl])] = k
+
     try:
         with bar:
             task = bar.add_task(f"FE sweep {ds.root.name}", total=sum(_len(ds.chunk_slice(k)) for k in todo))
-            for k in todo:
-                sl = ds.chunk_slice(k)
-                fut = ex.submit(solve_chunk, spec, settings, plant_factory, ds.pressures[sl], ds.payload[sl])
-                futures[fut] = k
-            for fut in cf.as_completed(futures):
-                k = futures[fut]
-                result = fut.result()
-                worker_seconds += float(result.pop("seconds")[0])
-                ds.write_chunk(k, result)
-                bar.advance(task, _len(ds.chunk_slice(k)))
-                if on_chunk is not None:
-                    on_chunk(k)
+            submit()
+            while pending:
+                done, _ = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
+                for fut in done:
+                    k = pending.pop(fut)
+                    result = fut.result()
+                    worker_seconds += float(result.pop("seconds")[0])
+                    ds.write_chunk(k, result)
+                    bar.advance(task, _len(ds.chunk_slice(k)))
+                    if on_chunk is not None:
+                        on_chunk(k)
+                submit()
     except BaseException:
-        for fut in futures:
+        for fut in pending:
             fut.cancel()
         raise
     return worker_seconds

@@ -207,7 +207,7 @@ def test_mismatched_manifest_is_refused(tmp_path):
 def test_local_process_pool_equals_serial(tmp_path):
     serial, _ = _sweep(tmp_path / "serial")
     with make_executor(workers=2) as pool:
-        pooled, stats = _sweep(tmp_path / "pool", executor=pool)
+        pooled, stats = _sweep(tmp_path / "pool", executor=pool, max_in_flight=3)  # a window smaller than the work
     _assert_same(pooled, serial)
     assert stats.worker_seconds > 0
 

@@ -17,6 +17,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", default="softarm-out/calibrate", help="output folder (datasets are reused from here)")
     p.add_argument("--scheduler", default=None, metavar="ADDR", help="Dask scheduler address, e.g. tcp://host:8786")
     p.add_argument("--workers", type=int, default=None, help="local FE worker processes (default: one per core)")
+    p.add_argument("--chunk-size", type=int, default=d.chunk_size, help="FE samples per task (larger on clusters)")
     p.add_argument("--holdout", type=int, default=d.holdout_pressure_sets, help="held-out pressure sets per payload")
     p.add_argument("--seed", type=int, default=d.seed, help="sample-design and fit seed")
     p.add_argument("--anchor-every", type=int, default=d.anchor_every, help="anchor every k-th trajectory point")
@@ -35,7 +36,7 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--samples {args.samples} is too small: at least 16 FE samples are needed")
     if args.workers is not None and args.workers < 1:
         raise ValueError(f"--workers {args.workers} must be >= 1")
-    for flag in ("anchor_every", "trajectory_every", "steps", "holdout"):
+    for flag in ("anchor_every", "trajectory_every", "steps", "holdout", "chunk_size"):
         if getattr(args, flag) < 1:
             raise ValueError(f"--{flag.replace('_', '-')} {getattr(args, flag)} must be >= 1")
     base = CalibrationConfig()
@@ -43,6 +44,7 @@ def run(args: argparse.Namespace) -> int:
         base,
         samples=args.samples,
         holdout_pressure_sets=args.holdout,
+        chunk_size=args.chunk_size,
         anchor_every=args.anchor_every,
         trajectory_every=args.trajectory_every,
         seed=args.seed,
