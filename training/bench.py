@@ -25,7 +25,7 @@ def _bench_level(spec):  # noqa: ANN001, ANN202
 
 
 def bench_env_steps(quick: bool) -> dict[str, float]:
-    """`SoftArmVecEnv` env steps per second: 4,096 envs, CPU, RRL (IK prior), random actions made beforehand.
+    """`SoftArmVecEnv` env steps per second: 4,096 envs, CPU (1 torch thread), RRL (IK prior), random actions.
 
     Runs on the reduced level when a calibrated artifact exists (``softarm-out/calibrate/reduced`` or
     ``$SOFTARM_REDUCED``), else on PCC; ``env_steps_level_is_reduced`` says which (1 or 0). Episode resets, task
@@ -38,9 +38,11 @@ def bench_env_steps(quick: bool) -> dict[str, float]:
     spec = default_arm()
     level, name = _bench_level(spec)
     num_envs = 4096
-    cfg = EnvConfig(num_envs=num_envs, task_pool_size=4096 if quick else 8192)
+    cfg = EnvConfig(num_envs=num_envs, task_pool_size=1024 if quick else 4096)
     env = SoftArmVecEnv(level, cfg, device="cpu", seed=0)
     g = torch.Generator().manual_seed(0)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # as `softarm train` runs: on a shared 2-core machine 2 threads measured ~10x slower
     # quick: fewer steps than one pool refresh (the reduced level runs ~5e3-2e4 queries/s on a 2-core CPU)
     steps = 16 if quick else 2 * cfg.task_pool_refresh_interval
     actions = torch.rand((steps, num_envs, 6), generator=g) * 2 - 1
@@ -50,4 +52,5 @@ def bench_env_steps(quick: bool) -> dict[str, float]:
         for a in actions:
             env.step(a)
         dt = time.perf_counter() - t0
+    torch.set_num_threads(threads)
     return {"env_steps_per_s": steps * num_envs / dt, "env_steps_level_is_reduced": float(name == "reduced")}
