@@ -854,7 +854,7 @@ class BeamChain:
 
         Args:
             duration: simulated time [s].
-            step_size: constant time step [s].
+            step_size: time step [s] (Exudyn halves it only where Newton fails).
             record_nodes: node indices whose positions are recorded every step.
             spectral_radius: generalized-alpha high-frequency spectral radius [-] (numerical damping).
             from_rest: start with zero velocities instead of the current ones.
@@ -888,19 +888,14 @@ class BeamChain:
         samples: list[np.ndarray] = []
         times: list[float] = []
 
-        def record(mbs: exu.MainSystem, t: float) -> bool:
+        def post_step(mbs: exu.MainSystem, t: float) -> bool:
+            # Exudyn calls the post-step function for the initial state (t = 0) and after each accepted step
             pos, _ = self.node_state()
             samples.append(pos[nodes])
             times.append(t)
             return True
 
-        # Exudyn calls the post-step function for the initial state too (t = 0)
         solver = exu.MainSolverImplicitSecondOrder()
-
-        # record after each accepted step through the solver's step loop
-        def post_step(mbs: exu.MainSystem, t: float) -> bool:
-            return record(mbs, t)
-
         self.mbs.SetPostStepUserFunction(post_step)
         try:
             ok = bool(solver.SolveSystem(self.mbs, ss))
