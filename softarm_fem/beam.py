@@ -91,8 +91,8 @@ class StaticSolverSettings:
     adaptive_step: bool = True  # let Exudyn shrink a load step that fails (within one attempt)
     numerical_jacobian: bool = True  # DESIGN.md: the GE beam's analytic Jacobian stalls Newton for stiff EA
     warm_start: bool = True  # re-solve from the previous displacement with one load step before going cold
-    warm_max_iterations: int = 10  # [-] a warm attempt that needs more is abandoned for the cold path (a good
-    # warm start converges in 3-5; letting a bad one run to max_iterations only wastes time)
+    warm_max_iterations: int = 15  # [-] a warm attempt that needs more is abandoned for the cold path (a good
+    # warm start converges in 3-8; measured on the 50-point bench loop, 15 saves more cold solves than 10 costs)
     warm_predictor: str = "secant"  # "displacement" (raw increment), "world"/"local" (rotation transported), or
     # "secant": "local" plus a linear extrapolation of the deformation along the last reference step (sequences)
     modified_newton_warm: bool = False  # warm attempts reuse the Jacobian (modified Newton); measured no faster
