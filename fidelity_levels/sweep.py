@@ -35,6 +35,7 @@ import json
 import multiprocessing
 import os
 import platform
+import signal
 import sys
 import tempfile
 import threading
@@ -543,10 +544,20 @@ def make_executor(scheduler: str | None = None, workers: int | None = None) -> I
     pool = cf.ProcessPoolExecutor(
         max_workers=n, mp_context=multiprocessing.get_context(method), initializer=_worker_init
     )
+    # a SIGTERM to the driver must not orphan the workers: turn it into SystemExit so the pool is shut down
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, _exit_on_signal)
     try:
         yield pool
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _exit_on_signal(signum: int, frame: Any) -> None:
+    raise SystemExit(128 + signum)
 
 
 def _dask_client(address: str) -> Any:
