@@ -4,7 +4,8 @@ A sweep solves a fixed list of (pressures, payload) samples on a plant (by defau
 each sample's tip together with its convergence flag. A dataset is a directory:
 
 ```
-manifest.json          what produced it: arm-spec hash, FE settings, plant, package versions, seed, sample design
+manifest.json          what produced it: arm-spec hash, FE settings, plant (and a digest of its source), package
+                       versions, seed, sample design
 inputs.npz             pressures (N, 6) [Pa] and payload (N,) [kg], in sample order
 chunks/chunk_000000.npz  samples [0, chunk_size): tip (n, 3) [m], converged (n,), iterations (n,), residual (n,)
 ...
@@ -237,6 +238,27 @@ def _array_digest(*arrays: np.ndarray) -> str:
     return h.hexdigest()[:16]
 
 
+def plant_source_digest(plant_factory: Callable[..., Any]) -> str:
+    """SHA-256 (16 hex) of the source that computes a sweep's answers: the `softarm_fem` package, the FE level, and
+    the file defining `plant_factory`. A change to any of them makes an existing dataset stale, so it is refused."""
+    import inspect
+
+    import softarm_fem
+
+    files = sorted(Path(softarm_fem.__file__).parent.glob("*.py"))
+    files.append(Path(__file__).with_name("fem.py"))
+    try:
+        files.append(Path(inspect.getsourcefile(plant_factory) or ""))
+    except TypeError:  # a builtin or C callable has no source file
+        pass
+    h = hashlib.sha256()
+    for path in files:
+        if path.is_file():
+            h.update(path.name.encode())
+            h.update(path.read_bytes())
+    return h.hexdigest()[:16]
+
+
 def _callable_name(fn: Callable[..., Any]) -> str:
     return f"{getattr(fn, '__module__', '?')}:{getattr(fn, '__qualname__', repr(fn))}"
 
@@ -437,6 +459,7 @@ def build_manifest(
             "spec_hash": spec.spec_hash,
             "spec_name": spec.name,
             "plant": _callable_name(plant_factory),
+            "plant_source_digest": plant_source_digest(plant_factory),
             "fe_settings": settings_to_dict(settings),
             "versions": package_versions(),
             "seed": design_dict.get("seed") if isinstance(design_dict, dict) else None,

@@ -201,6 +201,7 @@ def test_mismatched_manifest_is_refused(tmp_path):
         )
     manifest = json.loads((root / "manifest.json").read_text())
     assert manifest["spec_hash"] == SPEC.spec_hash and manifest["seed"] == 3
+    assert len(manifest["plant_source_digest"]) == 16 and manifest["plant"].endswith(":analytic_factory")
     assert set(manifest["versions"]) >= {"python", "numpy", "scipy", "exudyn"}
 
 
