@@ -37,7 +37,10 @@ class RewardConfig:
 class EnvConfig:
     """The reaching MDP (DESIGN.md "Residual RL", paper section 4.1), shared by every environment in `training`."""
 
-    num_envs: int = 512  # [-] parallel environments in `SoftArmVecEnv` (the gymnasium env is always one)
+    # [-] parallel environments in `SoftArmVecEnv` (the gymnasium env is always one). PPO's compute per env step
+    # is fixed, so fewer environments give more gradient steps per sample: 512 learnt fastest on 2 CPU cores;
+    # raise it on a GPU, where wide batches are nearly free.
+    num_envs: int = 512
     prior: str = "ik"  # "ik" (RRL: start from PCC IK pressures) or "none" (RL: start from a random in-bound guess)
     action_scale: float = 10e3  # [Pa] pressure change per chamber for an action of 1 (actions are clipped to [-1, 1])
     # [steps] episodes end only by this limit. At 10 kPa per step a ~45 mm IK error takes ~15-20 steps to close
