@@ -12,7 +12,7 @@ from pathlib import Path
 
 from validation.commands._common import add_arm_option, add_json_option, arm_from_args
 
-DEFAULT_STEPS = 3_000_000
+DEFAULT_STEPS = 1_000_000
 """Default training budget [env steps, summed over environments]."""
 DEFAULT_REDUCED = "softarm-out/calibrate/reduced"
 """Where `softarm calibrate` writes the reduced-model artifact by default."""
