@@ -96,7 +96,7 @@ class ReducedConfig:
     hidden: tuple[int, ...] = (64, 64, 64)  # [-] MLP hidden widths
     steps: int = 3000  # [-] Adam steps of the residual MLP
     batch_size: int = 512  # [-] samples per Adam step
-    learning_rate: float = 3e-3  # [-] peak learning rate (cosine decay to 2 % of it)
+    learning_rate: float = 3e-3  # [-] peak learning rate of a one-cycle schedule (5 % warm-up, cosine decay)
     weight_decay: float = 1e-6  # [-] AdamW weight decay
     validation_fraction: float = 0.1  # [-] of the training samples held back to pick the best MLP weights
     payload_scale: float = 0.4  # [kg] payload normalisation (the training range's upper end)
@@ -656,10 +656,3 @@ def _train_residual(
     assert best[1] is not None
     mlp.load_state_dict(best[1])
     return float(best[0])
-
-
-def evaluate_levels(
-    levels: dict[str, Any], pressures: np.ndarray, payload: np.ndarray, tip: np.ndarray
-) -> dict[str, np.ndarray]:
-    """Per-sample Euclidean tip error [m] (B,) of each level against reference tips (B, 3) [m]."""
-    return {name: np.linalg.norm(lv.tip_position(pressures, payload) - tip, axis=1) for name, lv in levels.items()}
