@@ -54,3 +54,7 @@ BENCHMARKS: list[Callable[[bool], dict[str, float]]] = [bench_pcc]
 from .bench_fem import bench_fem  # noqa: E402 (the FE level registers its entry, issue 3)
 
 BENCHMARKS.append(bench_fem)
+
+from .calibration import bench_reduced  # noqa: E402 (the reduced level and FE sweeps register their entry, issue 5)
+
+BENCHMARKS.append(bench_reduced)
