@@ -41,6 +41,10 @@ def __getattr__(name: str):
         from training import runner
 
         return getattr(runner, name)
+    if name == "compare_priors":
+        from training.study import compare_priors
+
+        return compare_priors
     if name in ("load_policy", "TrainedPolicy", "export_onnx"):
         from training import policy
 
@@ -67,6 +71,7 @@ __all__ = [
     "TrainConfig",
     "TrainResult",
     "TrainedPolicy",
+    "compare_priors",
     "config_from_dict",
     "export_onnx",
     "held_out_tasks",
