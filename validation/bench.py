@@ -55,6 +55,10 @@ from .bench_fem import bench_fem  # noqa: E402 (the FE level registers its entry
 
 BENCHMARKS.append(bench_fem)
 
+from training.bench import bench_env_steps  # noqa: E402 (the RL environment registers its entry, issue 6)
+
+BENCHMARKS.append(bench_env_steps)
+
 from .calibration import bench_reduced  # noqa: E402 (the reduced level and FE sweeps register their entry, issue 5)
 
 BENCHMARKS.append(bench_reduced)
