@@ -37,14 +37,15 @@ TipFunction = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
 class IKSettings:
     """Settings of the bounded inverse kinematics."""
 
-    max_iterations: int = 50  # [-] LM iterations per start (converged and stalled targets stop early)
+    max_iterations: int = 30  # [-] LM iterations per start (converged and stalled targets stop early)
     tolerance: float = 1e-6  # [m] tip residual below which a target counts as reached (1 micron)
     regularisation: float = 1e-3  # [m^2] initial weight w of |x|^2 (pull towards low pressures), decays to 0
-    regularisation_decay: float = 0.4  # [-] factor on w per iteration; w is set to 0 below 1e-14 m^2
+    regularisation_decay: float = 0.3  # [-] factor on w per iteration
+    regularisation_floor: float = 1e-10  # [m^2] w below this is set to 0 (its bias, ~w/|J| ~ 1e-9 m, is negligible)
     initial_damping: float = 1e-3  # [m^2] initial LM damping mu
     starts: tuple[float, ...] = (0.05, 0.5)  # [-] uniform retry starts in the unit box (fraction of range)
     table_size: int = 4096  # [-] Sobol pressure sets in the nearest-neighbour start table (0: no table)
-    table_starts: int = 5  # [-] nearest table entries used as starts per target (first one, then retries)
+    table_starts: int = 8  # [-] nearest table entries used as starts per target (first one, then retries)
     table_seed: int = 0  # [-] seed of the scrambled Sobol table (fixed: the IK is deterministic)
 
 
@@ -155,7 +156,7 @@ def _refine(
         x[active] = torch.where(better[:, None], x_new, xa)
         tip[active] = torch.where(better[:, None], tip_new, tip_a)
         mu[active] = torch.where(better, mua / 3.0, mua * 4.0).clamp(1e-12, _MAX_DAMPING)
-        w = w * settings.regularisation_decay if w > 1e-14 else 0.0
+        w = w * settings.regularisation_decay if w > settings.regularisation_floor else 0.0
         if w == 0.0:
             done = ((tip[active] - ta).norm(dim=1) < 0.1 * settings.tolerance) | (mu[active] >= _MAX_DAMPING)
             active = active[~done]
