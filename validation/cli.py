@@ -21,12 +21,25 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name in COMMAND_MODULES:
         importlib.import_module(f"validation.commands.{name}").register(sub)
+    for command in sub.choices.values():
+        command.add_argument(
+            "--threads",
+            type=int,
+            default=1,
+            help="torch CPU threads (default 1: the batched kernels are small, and on a busy 2-core machine extra "
+            "threads measured 10-30x slower)",
+        )
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.threads < 1:
+        parser.error(f"--threads {args.threads} must be >= 1")
+    import torch
+
+    torch.set_num_threads(args.threads)
     try:
         return int(args.func(args) or 0)
     except (ValueError, FileNotFoundError) as exc:  # user mistakes: one clear line, no traceback

@@ -35,27 +35,34 @@ class PipelineConfig:
 
     quick: bool = False  # the subset of verification, fewer samples/steps/seeds
     seeds: tuple[int, ...] = (0, 1, 2)  # [-] training seeds per prior (efficiency statistics over these)
-    train_steps: int = 3_000_000  # [env steps] budget per training run, summed over environments
-    num_envs: int = 4096  # [-] parallel environments
+    # budgets [env steps, summed over environments]: the same networks and hyperparameters, but RL from scratch
+    # needs ~5x the steps of RRL to reach 5 mm, and the ratio is only measurable if both get there
+    rrl_steps: int = 400_000
+    rl_steps: int = 800_000
     calibration_samples: int = 2048  # [-] Sobol FE samples for the reduced model
     holdout_pressure_sets: int = 96  # [-] held-out pressure sets of the calibration (each at 4 payloads)
+    anchor_every: int = 1  # [-] calibration anchors at every k-th trajectory point
+    reduced_steps: int = 6000  # [-] Adam steps of the reduced model's residual MLP
     fe_checkpoints: int = 4  # [-] checkpoints per run evaluated on FE for the efficiency curves
-    fe_eval_targets_per_payload: int = 16  # [-] held-out FE targets per payload per checkpoint
+    fe_eval_targets_per_payload: int = 8  # [-] held-out FE targets per payload per checkpoint
     points: int = 50  # [-] points per trajectory (paper: 50)
     device: str = "cpu"  # torch device for training
 
     @staticmethod
     def quick_config() -> PipelineConfig:
+        """A few minutes on 2 cores: every stage runs for real, on small samples, one seed."""
         return PipelineConfig(
             quick=True,
             seeds=(0,),
-            train_steps=200_000,
-            num_envs=1024,
-            calibration_samples=384,
-            holdout_pressure_sets=32,
+            rrl_steps=60_000,
+            rl_steps=60_000,
+            calibration_samples=256,
+            holdout_pressure_sets=16,
+            anchor_every=5,
+            reduced_steps=1500,
             fe_checkpoints=2,
-            fe_eval_targets_per_payload=4,
-            points=16,
+            fe_eval_targets_per_payload=2,
+            points=8,
         )
 
 
@@ -111,8 +118,15 @@ class Pipeline:
         from .calibration import CalibrationConfig, run_calibration, write_outputs
 
         cal_dir = self.out / "calibration"
+        from fidelity_levels.reduced import ReducedConfig
+
+        c = self.config
         cfg = CalibrationConfig(
-            samples=self.config.calibration_samples, holdout_pressure_sets=self.config.holdout_pressure_sets
+            samples=c.calibration_samples,
+            holdout_pressure_sets=c.holdout_pressure_sets,
+            anchor_every=c.anchor_every,
+            trajectory_every=c.anchor_every,
+            reduced=ReducedConfig(steps=c.reduced_steps),
         )
         key = _key(self.spec, "calibrate", cfg)
         path = self.out / "calibration.json"
@@ -171,8 +185,10 @@ class Pipeline:
         from training.config import RunnerConfig, TrainConfig
 
         base = TrainConfig()
-        env = dataclasses.replace(base.env, prior=prior, num_envs=self.config.num_envs)
-        cfg = dataclasses.replace(base, env=env, total_env_steps=self.config.train_steps, seed=seed)
+        steps = self.config.rrl_steps if prior == "ik" else self.config.rl_steps
+        cfg = dataclasses.replace(
+            base, env=dataclasses.replace(base.env, prior=prior), total_env_steps=steps, seed=seed
+        )
         # checkpoints spread over the run, for the FE learning curve
         interval = max(1, cfg.num_iterations // max(self.config.fe_checkpoints, 1))
         return dataclasses.replace(cfg, runner=dataclasses.replace(RunnerConfig(), save_interval=interval))

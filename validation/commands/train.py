@@ -37,12 +37,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="training seed (default 0)")
     p.add_argument("--out", metavar="DIR", default=None, help="policy directory (default runs/train-LEVEL-PRIOR-sSEED)")
     p.add_argument("--device", default="cpu", help="torch device: cpu, cuda or cuda:N (default cpu)")
-    p.add_argument(
-        "--threads",
-        type=int,
-        default=1,
-        help="torch CPU threads (default 1: the networks are small, and extra threads only spin on a busy machine)",
-    )
     p.add_argument("--num-envs", type=int, default=None, help="parallel environments (default from the config)")
     p.add_argument("--stop-at-mm", type=float, default=None, help="stop once the held-out MAE is <= this [mm]")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its latest checkpoint")
@@ -77,9 +71,6 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--device {args.device!r} is not cpu, cuda or cuda:N")
     if args.device.startswith("cuda") and not torch.cuda.is_available():
         raise ValueError(f"--device {args.device}: CUDA is not available on this machine (use --device cpu)")
-    if args.threads < 1:
-        raise ValueError(f"--threads {args.threads} must be >= 1")
-    torch.set_num_threads(args.threads)
     if args.steps < 1:
         raise ValueError(f"--steps {args.steps} must be >= 1")
     console = Console()
