@@ -61,11 +61,12 @@ import torch
 from torch import nn
 
 from softarm_fem.chamber import chamber_lengths
-from softarm_fem.kinematics import PARTS, arc_pose, backbone, bend_state
+from softarm_fem.kinematics import PARTS, backbone, backbone_from_lengths
+from softarm_fem.provenance import package_versions, write_atomic, write_json
 from softarm_fem.sections import section_properties, tangent_modulus
 from softarm_fem.spec import CHAMBERS_PER_SEGMENT, NUM_CHAMBERS, ArmSpec
 
-from .sweep import SweepResult, atomic_write_bytes, atomic_write_json, package_versions
+from .sweep import SweepResult
 
 ARTIFACT_FORMAT = 1
 _WEIGHTS = "weights.pt"
@@ -261,7 +262,9 @@ class ReducedModel(nn.Module):
         dtype = pressures.dtype
         theta = (self.physics if params is None else params).to(dtype)
         lengths = chamber_lengths(pressures, self.spec)  # (B, 6) [m]
-        x0 = pcc_points(lengths, self.spec, cfg.points_per_arc, cfg.points_per_passive)  # (B, N, 3)
+        x0 = backbone_from_lengths(
+            lengths, self.spec, cfg.points_per_arc, cfg.points_per_passive
+        ).positions  # (B, N, 3)
         # struct-of-arrays: every vector field is three contiguous (B, E) tensors, one per world component, so that
         # the loop below is plain contiguous elementwise work (no strided slices, stacks or tiny matmuls)
         d0 = x0[:, 1:] - x0[:, :-1]
@@ -350,7 +353,7 @@ class ReducedModel(nn.Module):
         buf = io.BytesIO()
         torch.save(state, buf)
         blob = buf.getvalue()
-        atomic_write_bytes(path / _WEIGHTS, blob)
+        write_atomic(path / _WEIGHTS, blob)
         meta = {
             "format": ARTIFACT_FORMAT,
             "level": self.name,
@@ -370,7 +373,7 @@ class ReducedModel(nn.Module):
             "created_unix": time.time(),
             **(metadata or {}),
         }
-        atomic_write_json(path / _METADATA, meta)  # last: its weights hash names the weights written above
+        write_json(path / _METADATA, meta, sort_keys=True)  # last: its weights hash names the weights written above
         return path
 
     @classmethod
@@ -425,39 +428,6 @@ def read_metadata(path: str | Path) -> dict[str, Any]:
     if meta.get("format") != ARTIFACT_FORMAT:
         raise ValueError(f"reduced-model artifact {path} has format {meta.get('format')}; expected {ARTIFACT_FORMAT}")
     return meta
-
-
-def pcc_points(lengths: torch.Tensor, spec: ArmSpec, points_per_arc: int, points_per_passive: int) -> torch.Tensor:
-    """The PCC backbone points of `softarm_fem.kinematics.backbone`, evaluated with all points of a piece at once.
-
-    Same chain, same points (a test checks equality); `kinematics.backbone` walks point by point, which is the
-    reduced model's bottleneck at batch 4,096. Returns (B, N, 3) [m] for chamber lengths (B, 6) [m].
-    """
-    dtype, device = lengths.dtype, lengths.device
-    rot = torch.as_tensor(spec.mounting.rotation, dtype=dtype, device=device).expand(len(lengths), 3, 3)
-    pos = torch.as_tensor(spec.mounting.base_position, dtype=dtype, device=device).expand(len(lengths), 3)
-    points = [pos[:, None]]
-    for j, seg in enumerate(spec.segments):
-        pieces = [("straight", seg.base_length), ("arc", seg.active_length), ("straight", seg.cap_length)]
-        if j == 0:
-            pieces.append(("straight", spec.connector.length))
-        for kind, rest_len in pieces:
-            if rest_len == 0.0:
-                continue
-            if kind == "straight":
-                n = points_per_passive
-                t = torch.arange(1, n + 1, dtype=dtype, device=device) / n * rest_len  # (n,)
-                points.append(pos[:, None] + t[None, :, None] * rot[:, None, :, 2])
-                pos = pos + rest_len * rot[:, :, 2]
-                continue
-            n = points_per_arc
-            s, a, c = bend_state(lengths[:, 3 * j : 3 * j + 3], spec, j)
-            t = torch.arange(1, n + 1, dtype=dtype, device=device) / n  # (n,)
-            d_pos, d_rot = arc_pose(s[:, None] * t, a[:, None] * t, c[:, None] * t)  # (B, n, 3), (B, n, 3, 3)
-            points.append(pos[:, None] + torch.einsum("bij,bnj->bni", rot, d_pos))
-            pos = points[-1][:, -1]
-            rot = rot @ d_rot[:, -1]
-    return torch.cat(points, 1)
 
 
 def _cross_const(r: list[torch.Tensor], g: list[float]) -> list[torch.Tensor]:

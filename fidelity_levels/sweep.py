@@ -35,20 +35,18 @@ import io
 import json
 import multiprocessing
 import os
-import platform
 import signal
 import sys
-import tempfile
 import threading
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
-from importlib import metadata
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from softarm_fem.provenance import package_versions, write_atomic, write_json
 from softarm_fem.spec import NUM_CHAMBERS, ArmSpec
 
 FORMAT_VERSION = 1
@@ -56,8 +54,6 @@ _CHUNK_DIR = "chunks"
 _MANIFEST = "manifest.json"
 _INPUTS = "inputs.npz"
 _RESULT_FIELDS = ("tip", "converged", "iterations", "residual")
-_UMASK = os.umask(0)
-os.umask(_UMASK)
 
 PlantFactory = Callable[[ArmSpec, Any], Any]
 """`plant_factory(spec, settings) -> plant` where `plant.solve_batch(pressures (n, 6) [Pa], payload (n,) [kg])`
@@ -174,45 +170,16 @@ def _quiet_balance_warning() -> Iterator[None]:
 
 # ----------------------------------------------------------------------------------------------------------------
 # atomic files
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write `data` to `path` atomically: a temporary file in the same folder, fsync, then `os.replace`."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp creates 0600; give the file the permissions open() would
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
-
-
 def atomic_write_npz(path: Path, **arrays: np.ndarray) -> None:
-    """`np.savez` into memory, then `atomic_write_bytes`."""
+    """`np.savez` into memory, then `softarm_fem.provenance.write_atomic`."""
     buf = io.BytesIO()
     np.savez(buf, **arrays)
-    atomic_write_bytes(path, buf.getvalue())
+    write_atomic(path, buf.getvalue())
 
 
 def atomic_write_json(path: Path, obj: Any) -> None:
     """JSON (sorted keys, indented) written atomically."""
-    atomic_write_bytes(path, (json.dumps(obj, indent=2, sort_keys=True) + "\n").encode())
-
-
-def package_versions() -> dict[str, str]:
-    """Versions of the packages that determine a dataset or an artifact (read from metadata; nothing imported)."""
-    out = {"python": platform.python_version()}
-    for name in ("softarm", "exudyn", "numpy", "scipy", "torch"):
-        try:
-            out[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            out[name] = "not installed"
-    return out
+    write_json(path, obj, sort_keys=True)
 
 
 def _json_roundtrip(obj: Any) -> Any:

@@ -129,12 +129,18 @@ def backbone(pressures: Array, spec: ArmSpec, points_per_arc: int = 8, points_pe
         points_per_arc: points placed uniformly (in arc length) along each active arc, its end included.
         points_per_passive: points along each passive section and along the connector, its end included.
     """
+    return backbone_from_lengths(chamber_lengths(pressures, spec), spec, points_per_arc, points_per_passive)
+
+
+def backbone_from_lengths(
+    lengths: Array, spec: ArmSpec, points_per_arc: int = 8, points_per_passive: int = 1
+) -> Backbone:
+    """Backbone of the PCC arm for chamber lengths (B, 6) [m] (see `backbone`)."""
     if points_per_arc < 1 or points_per_passive < 1:
         raise ValueError(
             f"points_per_arc ({points_per_arc}) and points_per_passive ({points_per_passive}) must be >= 1"
         )
-    xp = B.namespace(pressures)
-    lengths = chamber_lengths(pressures, spec)
+    xp = B.namespace(lengths)
     batch = lengths.shape[:-1]
     rot = B.eye_like(3, batch, lengths) @ B.asarray_like(spec.mounting.rotation, lengths)
     pos = B.asarray_like(spec.mounting.base_position, lengths) + B.zeros_like(lengths[..., :3])

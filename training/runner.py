@@ -27,7 +27,7 @@ from typing import Any
 
 import torch
 
-from training._io import package_versions, write_json_atomic, write_text_atomic
+from softarm_fem.provenance import package_versions, write_atomic, write_json
 from training.config import TrainConfig, config_from_dict, to_rsl_rl_dict
 from training.evaluation import held_out_tasks, rollout
 from training.mdp import TorchPrior
@@ -121,8 +121,8 @@ def _seed_everything(seed: int) -> None:
 def _write_curve(directory: Path, curve: list[dict[str, float]]) -> None:
     cols = ("iteration", "env_steps", "wall_s", "mae_mm", "within_5mm")
     lines = [",".join(cols)] + [",".join(f"{row[c]:.6g}" for c in cols) for row in curve]
-    write_text_atomic(directory / "learning_curve.csv", "\n".join(lines) + "\n")
-    write_json_atomic(directory / "learning_curve.json", curve)
+    write_atomic(directory / "learning_curve.csv", "\n".join(lines) + "\n")
+    write_json(directory / "learning_curve.json", curve)
 
 
 def _close_writer(runner: Any) -> None:
@@ -217,7 +217,7 @@ def train(
         "device": str(device),
         "versions": package_versions(),
     }
-    write_json_atomic(directory / "config.json", {**record, "train_config": cfg.to_dict(), "rsl_rl": rsl_cfg})
+    write_json(directory / "config.json", {**record, "train_config": cfg.to_dict(), "rsl_rl": rsl_cfg})
 
     def evaluate() -> tuple[float, float, float]:
         runner.alg.eval_mode()
@@ -268,7 +268,7 @@ def train(
         runner.current_learning_iteration += 1
         infos = {"iterations_done": iterations_done}
         runner.save(str(latest), infos=infos)
-        write_json_atomic(
+        write_json(
             state_path,
             {"wall_s": wall, "curve": curve, "start_mae_mm": start_mae, "initial_mae_mm": initial_mae},
         )
@@ -314,7 +314,7 @@ def train(
         curve=curve,
         clipping=env.clipping_fractions(),
     )
-    write_json_atomic(
+    write_json(
         directory / "policy.json",
         {
             **record,
@@ -325,7 +325,7 @@ def train(
             "final_mae_mm": result.final_mae_mm,
         },
     )
-    write_json_atomic(
+    write_json(
         directory / "summary.json",
         {
             **result.summary_json(),

@@ -38,9 +38,9 @@ from fidelity_levels.sweep import (
     make_executor,
     run_sweep,
 )
+from softarm_fem.provenance import write_json
 from softarm_fem.spec import ArmSpec
 
-from .io import write_json
 from .trajectories import TRAJECTORIES
 from .units import to_g, to_mm
 
@@ -385,7 +385,7 @@ def plot_report(result: CalibrationResult, path: str | Path) -> Path:
 
     import matplotlib.pyplot as plt
 
-    from .io import write_atomic
+    from softarm_fem.provenance import write_atomic
 
     grams = [to_g(r["payload"]) for r in result.holdout]
     fig, axes = plt.subplots(1, 2, figsize=(10, 4))

@@ -23,8 +23,7 @@ import numpy as np
 import torch
 
 from softarm_fem import ArmSpec, default_arm
-
-from .io import package_versions, write_json
+from softarm_fem.provenance import package_versions, write_json
 
 THRESHOLDS_MM = (10.0, 5.0)
 

@@ -6,7 +6,7 @@ import io
 from pathlib import Path
 from typing import Any
 
-from .io import write_atomic
+from softarm_fem.provenance import write_atomic
 
 
 def pyplot() -> Any:

@@ -7,8 +7,9 @@ from typing import Any
 
 import numpy as np
 
+from softarm_fem.provenance import write_atomic
+
 from .evaluation import PAPER_TABLE1_MM
-from .io import write_atomic
 from .plots import pyplot, save_figure
 
 

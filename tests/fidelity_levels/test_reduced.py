@@ -11,10 +11,9 @@ import pytest
 import torch
 
 from fidelity_levels.protocol import TorchLevel
-from fidelity_levels.reduced import ReducedConfig, ReducedModel, fit_reduced, pcc_points
+from fidelity_levels.reduced import ReducedConfig, ReducedModel, fit_reduced
 from fidelity_levels.sweep import SampleDesign, SerialExecutor, design_samples, run_sweep
-from softarm_fem.chamber import chamber_lengths
-from softarm_fem.kinematics import backbone, tip_position
+from softarm_fem.kinematics import tip_position
 from softarm_fem.sections import section_properties
 from softarm_fem.spec import default_arm
 
@@ -40,14 +39,6 @@ def test_is_a_torch_level_and_follows_dtype():
     (grad,) = torch.autograd.grad(tip.sum(), p64)
     assert torch.isfinite(grad).all() and grad.abs().sum() > 0
     np.testing.assert_allclose(model.tip_position(p64.detach().numpy(), m.double().numpy()), tip.detach().numpy())
-
-
-def test_pcc_points_equal_the_kinematics_backbone():
-    p, _ = _random_inputs(32)
-    for ppa, ppp in ((6, 1), (3, 2)):
-        ours = pcc_points(chamber_lengths(p, SPEC), SPEC, ppa, ppp)
-        ref = backbone(p, SPEC, ppa, ppp).positions
-        torch.testing.assert_close(ours, ref, rtol=0, atol=1e-14)
 
 
 def test_without_gravity_it_is_exactly_pcc():

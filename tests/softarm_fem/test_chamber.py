@@ -5,7 +5,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from softarm_fem import default_arm
-from softarm_fem.chamber import chamber_lengths, chamber_stretches, load_ratio, pressures_from_stretches, stretch_from_load
+from softarm_fem.chamber import (
+    chamber_lengths,
+    chamber_stretches,
+    load_ratio,
+    pressures_from_stretches,
+    stretch_from_load,
+)
 
 
 @given(st.floats(min_value=0.0, max_value=3.0))

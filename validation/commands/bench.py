@@ -7,8 +7,9 @@ import platform
 
 import torch
 
+from softarm_fem.provenance import package_versions, write_json
+
 from ..bench import BENCHMARKS
-from ..io import package_versions, write_json
 from ._common import add_json_option, console, table
 
 

@@ -6,9 +6,10 @@ import argparse
 import time
 from pathlib import Path
 
+from softarm_fem.provenance import package_versions, write_json
+
 from ..evaluation import CONTROLLERS, PAPER_TABLE1_MM, PLANTS, EvaluationConfig, EvaluationReport, evaluate_controllers
 from ..fidelity import payloads_from_grams
-from ..io import package_versions, write_json
 from ._common import add_arm_option, add_json_option, arm_from_args, console, parse_list, table
 
 

@@ -63,9 +63,9 @@ def run(args: argparse.Namespace) -> int:
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
     from rich.table import Table
 
+    from softarm_fem.provenance import write_json
     from training.config import EnvConfig, TrainConfig
     from training.runner import train
-    from validation.io import write_json
 
     if not (args.device == "cpu" or args.device.startswith("cuda")):
         raise ValueError(f"--device {args.device!r} is not cpu, cuda or cuda:N")

@@ -8,8 +8,9 @@ from pathlib import Path
 
 import numpy as np
 
+from softarm_fem.provenance import package_versions, write_json
+
 from ..fidelity import LEVELS, PAPER_IK_MAE_MM, ValidationConfig, make_levels, payloads_from_grams, run_validation
-from ..io import package_versions, write_json
 from ..trajectories import TRAJECTORIES
 from ._common import add_arm_option, add_json_option, arm_from_args, console, parse_list, table
 

@@ -6,7 +6,8 @@ import argparse
 import math
 import sys
 
-from ..io import write_json
+from softarm_fem.provenance import write_json
+
 from ..verification import VerificationReport, run_verification
 from ._common import add_arm_option, add_json_option, arm_from_args, console, table
 
@@ -82,7 +83,7 @@ def plot_convergence(report: VerificationReport, path: str) -> None:
         raise ImportError("the convergence plot needs matplotlib: pip install matplotlib") from exc
     import numpy as np
 
-    from ..io import write_atomic
+    from softarm_fem.provenance import write_atomic
 
     mc = report.mesh_convergence
     assert mc is not None
