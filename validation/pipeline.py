@@ -43,7 +43,7 @@ class PipelineConfig:
     anchor_every: int = 1  # [-] calibration anchors at every k-th trajectory point
     reduced_steps: int = 6000  # [-] Adam steps of the reduced model's residual MLP
     fe_checkpoints: int = 4  # [-] checkpoints per run evaluated on FE for the efficiency curves
-    fe_eval_targets_per_payload: int = 8  # [-] held-out FE targets per payload per checkpoint
+    fe_eval_targets_per_payload: int = 4  # [-] held-out FE targets per payload per checkpoint (16 episodes)
     points: int = 50  # [-] points per trajectory (paper: 50)
     device: str = "cpu"  # torch device for training
 
@@ -229,7 +229,9 @@ class Pipeline:
 
         directory = Path(run["directory"])
         path = directory / "fe_curve.json"
-        key = _key(self.spec, "fe_curve", run["stage_key"], self.config.fe_eval_targets_per_payload)
+        key = _key(
+            self.spec, "fe_curve", run["stage_key"], self.config.fe_eval_targets_per_payload, self.config.fe_checkpoints
+        )
         if (hit := _cached(path, key)) is not None:
             return hit["curve"]
         policy = load_policy(directory, self.spec)
@@ -238,12 +240,13 @@ class Pipeline:
 
         mdp = policy.mdp(TaskwiseFE(self.spec), self.spec)
         tasks = held_out_tasks(mdp, cfg)  # targets reachable on the FE model itself
-        checkpoints = sorted(directory.glob("model_*.pt"), key=_iteration)
+        saved = sorted((c for c in directory.glob("model_*.pt") if _iteration(c) >= 0), key=_iteration)
+        # rsl-rl saves at its interval and at the end of every chunk between evaluations: take fe_checkpoints + 1
+        # of them, evenly spread from the first to the last, so the FE cost does not grow with the chunking
+        picks = np.unique(np.linspace(0, len(saved) - 1, self.config.fe_checkpoints + 1).round().astype(int))
         curve = []
-        for ckpt in checkpoints:
+        for ckpt in (saved[i] for i in picks) if saved else ():
             it = _iteration(ckpt)
-            if it < 0:
-                continue
             actor = build_actor(policy.config)
             actor.load_state_dict(torch.load(ckpt, map_location="cpu", weights_only=False)["actor_state_dict"])
             policy.actor = actor.eval()
