@@ -38,8 +38,8 @@ def plot_efficiency(runs: dict[str, list[dict]], fe_curves: dict[str, list[list[
                 )
     for t in (10.0, 5.0):
         ax.axhline(t, color="0.5", lw=0.8, ls=":")
-    ax.set_xscale("symlog", linthresh=1e4)
     ax.set_yscale("log")
+    ax.set_xlim(left=0)
     ax.set_xlabel("env steps (summed over environments)")
     ax.set_ylabel("held-out MAE [mm]")
     ax.set_title("training efficiency (like the paper's Fig. 8)")
@@ -181,6 +181,16 @@ def write_report(
     ]
     for g in summary["gap_mm"]:
         lines.append(f"| {g['policy']} | {g['trajectory']} | {g['payload_g']:g} | {g['gap_mm']:+.2f} |")
+    spread = _formulation_spread(verify)
+    if spread is not None:
+        lines += [
+            "",
+            f"For scale: two FE formulations of the same arm (GE beam with shear vs the shear-rigid ANCF cable) differ "
+            f"by {spread[0]:.2f} mm on planar poses (out of plane the ANCF cable is not objective: "
+            f"{spread[1]:.1f} mm). "
+            "A gap far below that spread says the reduced model is faithful to this FE model; it says nothing about "
+            "a real arm, whose distance from any of these models is larger.",
+        ]
     lines += ["", "![gap](figures/sim_to_sim_gap.png)", "", "## 6. Training efficiency (paper Fig. 8)", ""]
     eff = summary["efficiency"]
     lines += [
@@ -208,6 +218,13 @@ def write_report(
     ]
     lines += _targets(summary)
     return write_atomic(path, "\n".join(lines) + "\n")
+
+
+def _formulation_spread(verify: dict[str, Any]) -> tuple[float, float] | None:
+    """(planar, out-of-plane) GE-vs-ANCF tip differences [mm] from the verification report, if it has them."""
+    cases = {c["name"]: c["computed"] for c in verify["cases"]}
+    planar, out = cases.get("element_crosscheck_planar_shear"), cases.get("element_crosscheck_out_of_plane")
+    return None if planar is None or out is None else (float(planar), float(out))
 
 
 def _targets(summary: dict[str, Any]) -> list[str]:
