@@ -116,7 +116,7 @@ class Pipeline:
     def calibrate(self) -> dict[str, Any]:
         from .calibration import CalibrationConfig, run_calibration, write_outputs
 
-        cal_dir = self.out / "calibration"
+        cal_dir = self.out / "calibrate"  # where `softarm calibrate`, `train` and `bench` look by default
         from fidelity_levels.reduced import ReducedConfig
 
         c = self.config
