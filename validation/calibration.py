@@ -378,15 +378,9 @@ def print_report(result: CalibrationResult, console: Any) -> None:
 
 def plot_report(result: CalibrationResult, path: str | Path) -> Path:
     """PNG of the held-out tip error vs payload: PCC, physics fit and reduced model (mean, and max dashed)."""
-    import matplotlib
+    from .plots import pyplot, save_figure
 
-    matplotlib.use("Agg")
-    import io
-
-    import matplotlib.pyplot as plt
-
-    from softarm_fem.provenance import write_atomic
-
+    plt = pyplot()
     grams = [to_g(r["payload"]) for r in result.holdout]
     fig, axes = plt.subplots(1, 2, figsize=(10, 4))
     for ax, levels, title in (
@@ -407,10 +401,7 @@ def plot_report(result: CalibrationResult, path: str | Path) -> Path:
     axes[1].axhline(1.0, color="k", lw=0.8, ls=":")
     fig.suptitle("reduced model vs FE on held-out samples")
     fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=120)
-    plt.close(fig)
-    return write_atomic(path, buf.getvalue())
+    return save_figure(fig, path, dpi=120)
 
 
 def write_outputs(result: CalibrationResult, out: str | Path, json_path: str | Path | None) -> dict[str, Any]:

@@ -97,7 +97,7 @@ class Pipeline:
 
     # ------------------------------------------------------------------------------------------------- stages
     def verify(self) -> dict[str, Any]:
-        from .commands.verify import plot_convergence
+        from .figures import plot_convergence
         from .verification import run_verification
 
         path = self.out / "verify.json"
@@ -108,7 +108,7 @@ class Pipeline:
         self.log(f"[verify] FE verification suite ({'quick' if self.config.quick else 'full'}) ...")
         report = run_verification(quick=self.config.quick, spec=self.spec, progress=lambda s: self.log(f"  {s}"))
         if report.mesh_convergence is not None:
-            plot_convergence(report, str(self.figures / "mesh_convergence.png"))
+            plot_convergence(report, self.figures / "mesh_convergence.png")
         data = {**report.to_dict(), "stage_key": key}
         write_json(path, data)
         return data

@@ -8,7 +8,7 @@ import sys
 
 from softarm_fem.provenance import write_json
 
-from ..verification import VerificationReport, run_verification
+from ..verification import run_verification
 from ._common import add_arm_option, add_json_option, arm_from_args, console, table
 
 
@@ -68,39 +68,7 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         write_json(args.json, report.to_dict())
     if args.plot and mc is not None:
+        from ..figures import plot_convergence
+
         plot_convergence(report, args.plot)
     return 0 if report.passed else 1
-
-
-def plot_convergence(report: VerificationReport, path: str) -> None:
-    """Deflection error vs elements per segment (log-log) against the finest mesh, with an order-2 guide."""
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError as exc:  # pragma: no cover - matplotlib is a dependency
-        raise ImportError("the convergence plot needs matplotlib: pip install matplotlib") from exc
-    import numpy as np
-
-    from softarm_fem.provenance import write_atomic
-
-    mc = report.mesh_convergence
-    assert mc is not None
-    n = np.asarray(mc.elements_per_segment, dtype=float)
-    d = np.asarray(mc.deflection_mm)
-    err = np.abs(d[:-1] - d[-1])
-    fig, ax = plt.subplots(figsize=(5, 4))
-    ax.loglog(n[:-1], err, "o-", label=f"|f_N - f_{int(n[-1])}|")
-    ax.loglog(n[:-1], err[0] * (n[0] / n[:-1]) ** 2, "k--", label="order 2")
-    ax.set_xlabel("elements per active segment")
-    ax.set_ylabel("tip deflection difference [mm]")
-    ax.set_title(f"FE mesh convergence (p = {mc.observed_order:.2f}, GCI = {mc.gci_percent:.3f} %)")
-    ax.legend()
-    fig.tight_layout()
-    import io
-
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=120)
-    plt.close(fig)
-    write_atomic(path, buf.getvalue())
