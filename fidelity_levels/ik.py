@@ -93,21 +93,24 @@ def _jacobian(tip_fn: TipFunction, p: torch.Tensor, payload: torch.Tensor) -> tu
 
 
 class StartTable:
-    """Nearest-neighbour initial guesses: tips of a fixed scrambled-Sobol set of pressures (unit-box coordinates)."""
+    """Nearest-neighbour initial guesses: tips of a fixed scrambled-Sobol set of pressures (unit-box coordinates),
+    searched with a k-d tree (scipy's cKDTree: ~100x cheaper than the dense distance matrix of a batch)."""
 
     def __init__(self, tip_fn: TipFunction, lower: torch.Tensor, upper: torch.Tensor, settings: IKSettings) -> None:
+        from scipy.spatial import cKDTree
         from scipy.stats import qmc
 
         x = qmc.Sobol(d=6, scramble=True, seed=settings.table_seed).random(settings.table_size)
         self.x = torch.as_tensor(x, dtype=lower.dtype, device=lower.device)
         with torch.no_grad():
             zero = torch.zeros(settings.table_size, dtype=lower.dtype, device=lower.device)
-            self.tips = tip_fn(lower + self.x * (upper - lower), zero)
+            tips = tip_fn(lower + self.x * (upper - lower), zero)
+        self.tree = cKDTree(tips.detach().cpu().double().numpy())
 
     def nearest(self, targets: torch.Tensor, k: int) -> list[torch.Tensor]:
         """The unit-box coordinates of the k nearest table tips of each target: k tensors of shape (B, 6)."""
-        tips = self.tips.to(device=targets.device, dtype=targets.dtype)
-        idx = torch.cdist(targets, tips).topk(k, dim=1, largest=False).indices
+        _, idx = self.tree.query(targets.detach().cpu().double().numpy(), k=k)
+        idx = torch.as_tensor(np.asarray(idx).reshape(len(targets), k), device=targets.device)
         x = self.x.to(device=targets.device, dtype=targets.dtype)
         return [x[idx[:, j]] for j in range(k)]
 
@@ -199,19 +202,23 @@ def solve_ik(
     lo = lower.to(dtype=dtype, device=device)
     m = payload.to(dtype=dtype, device=device)
     n_near = settings.table_starts if table is not None else 0
-    near = table.nearest(targets, n_near) if n_near > 0 else []
     uniform = [torch.full((n_targets, 6), f, dtype=dtype, device=device) for f in settings.starts]
+    skip = 0  # table entries already used as the first start
     if initial is not None:
         first = ((initial.to(dtype=dtype, device=device) - lo) / span.clamp(min=1e-300)).clamp(0.0, 1.0)
+    elif n_near > 0:
+        first, skip = table.nearest(targets, 1)[0], 1
     else:
-        first = near.pop(0) if near else uniform.pop(0)
+        first = uniform.pop(0)
     x, tip = _refine(tip_fn, first, targets, m, lo, span, settings)
     residual = (tip - targets).norm(dim=1)
     failed = torch.nonzero(residual >= settings.tolerance).flatten()
-    retries = uniform + near
+    # the retries are built for the failed targets only (the k-nearest search of the whole batch is not needed)
+    near = table.nearest(targets[failed], n_near)[skip:] if n_near > 0 and failed.numel() > 0 else []
+    retries = [u[failed] for u in uniform] + near
     if failed.numel() > 0 and retries:
         k = len(retries)
-        xs = torch.cat([r[failed] for r in retries], 0)
+        xs = torch.cat(retries, 0)
         tg, mm = targets[failed].repeat(k, 1), m[failed].repeat(k)
         x2, tip2 = _refine(tip_fn, xs, tg, mm, lo, span, settings)
         res2 = (tip2 - tg).norm(dim=1).view(k, -1)
