@@ -64,6 +64,8 @@ class EvaluationConfig:
         for p in self.plants:
             if p not in PLANTS:
                 raise ValueError(f"unknown plant '{p}'; valid plants: {', '.join(PLANTS)}")
+        if self.points < 1:
+            raise ValueError(f"points {self.points} must be >= 1")
         if self.jacobian_model not in ("pcc", "reduced"):
             raise ValueError(f"jacobian_model '{self.jacobian_model}' is not one of: pcc, reduced")
         for m in self.payloads:

@@ -85,3 +85,15 @@ def test_bad_configuration_is_a_clear_error():
     with pytest.raises(ValueError, match="unknown policy name"):
         evaluate_controllers(SPEC, {"ppo": None}, None, EvaluationConfig(plants=("fem",), points=2))
     assert np.isfinite(EvaluationConfig().payloads).all()
+
+
+def test_evaluate_command_without_policies(tmp_path):
+    from validation.cli import main
+
+    out = tmp_path / "e.json"
+    args = ["evaluate", "--plants", "fem", "--payloads", "300", "--trajectories", "viviani", "--points", "3"]
+    assert main([*args, "--json", str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert {r["controller"] for r in data["table1"]} == {"ik_open_loop", "jacobian_closed_loop"}
+    assert data["gap_mm"] == []  # a gap needs both plants and a policy
+    assert main(["evaluate", "--plants", "reduced", "--points", "2"]) == 2  # no artifact: a clear error, exit 2

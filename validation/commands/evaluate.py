@@ -26,6 +26,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--plants", default=",".join(PLANTS), help=f"comma-separated among {', '.join(PLANTS)}")
     p.add_argument("--payloads", default="0,100,200,300", help="payloads in grams (default 0,100,200,300)")
     p.add_argument("--trajectories", default="circle,viviani", help="comma-separated (default circle,viviani)")
+    p.add_argument("--points", type=int, default=50, help="points per trajectory (default 50, as in the paper)")
     p.add_argument("--jacobian", default="pcc", choices=("pcc", "reduced"), help="Jacobian of the closed-loop baseline")
     p.add_argument("--plots", metavar="DIR", default=None, help="write tracking figures (PNG) into DIR")
     add_arm_option(p)
@@ -55,6 +56,7 @@ def run(args: argparse.Namespace) -> int:
         payloads=payloads_from_grams(parse_list(args.payloads, "--payloads")),
         plants=plants,
         jacobian_model=args.jacobian,
+        points=args.points,
     )
     policies = load_policies(args.policy, spec)
     reduced = None
