@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import json
 
-import pytest
-
 from softarm_fem import default_arm
 from validation import verification as v
 from validation.cli import main
@@ -91,8 +89,7 @@ def test_verify_quick_cli_writes_json(tmp_path):
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-@pytest.mark.slow
-def test_full_verification_passes():
+def test_full_verification_passes():  # ~5 s on 2 cores: every published case, in the default run
     report = v.run_verification(quick=False, spec=SPEC)
     _all_pass(report.cases)
     assert report.mesh_convergence is not None and len(report.mesh_convergence.elements_per_segment) == 5
