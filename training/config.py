@@ -52,12 +52,17 @@ class EnvConfig:
     task_pool_size: int = 4096  # [-] tasks (target, payload, IK start) kept ready for resets; 0: solve each reset
     task_pool_refresh: int = 256  # [-] pool entries replaced by fresh tasks every task_pool_refresh_interval steps
     task_pool_refresh_interval: int = 64  # [steps] period of the pool refresh
+    # dtype of the physical state (pressures, tips, targets): float32 resolves 0.02 Pa and 0.03 um here, far below
+    # the millimetres learnt, and runs the reduced level ~1.7x faster than float64 (1.4e5 vs 8e4 env steps/s)
+    state_dtype: str = "float32"
     reward: RewardConfig = field(default_factory=RewardConfig)
 
     def validate(self) -> None:
         """Raise `ValueError` naming the bad field, its value, unit and the valid range."""
         if self.prior not in PRIORS:
             raise ValueError(f"prior {self.prior!r} is not one of {PRIORS}")
+        if self.state_dtype not in ("float32", "float64"):
+            raise ValueError(f"state_dtype {self.state_dtype!r} is not one of ('float32', 'float64')")
         if self.num_envs < 1:
             raise ValueError(f"num_envs {self.num_envs} must be >= 1")
         if not self.action_scale > 0:

@@ -124,9 +124,10 @@ class ReachMDP:
         plant: TorchPlant,
         prior: TorchPrior | None = None,
         device: torch.device | str = "cpu",
-        dtype: torch.dtype = torch.float64,
+        dtype: torch.dtype | None = None,
     ) -> None:
         cfg.validate()
+        dtype = getattr(torch, cfg.state_dtype) if dtype is None else dtype
         self.spec = spec
         self.cfg = cfg
         self.plant = plant

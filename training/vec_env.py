@@ -48,8 +48,8 @@ class SoftArmVecEnv(VecEnv):
         spec: The arm; defaults to ``level.spec``.
         prior: IK prior for ``cfg.prior == "ik"``; defaults to the PCC IK of ``spec``.
         device: Torch device for every buffer and for the level.
-        dtype: Floating dtype of the physical state (pressures, tips) and of the level's inputs; observations and
-            rewards are float32 whatever it is.
+        dtype: Floating dtype of the physical state (pressures, tips) and of the level's inputs; default
+            ``cfg.state_dtype``. Observations and rewards are float32 whatever it is.
         seed: Seeds this environment's own random generator (task sampling, random starts).
     """
 
@@ -61,7 +61,7 @@ class SoftArmVecEnv(VecEnv):
         spec: Any = None,
         prior: TorchPrior | None = None,
         device: torch.device | str = "cpu",
-        dtype: torch.dtype = torch.float64,
+        dtype: torch.dtype | None = None,
         seed: int = 0,
     ) -> None:
         self.device = torch.device(device)

@@ -199,7 +199,8 @@ def evaluate_controllers(
             for plant_name, plant in plants.items():
                 if progress:
                     progress(f"{traj}, {to_g(m):g} g, on {plant_name}")
-                base = ReachMDP(spec, dataclasses.replace(env, prior="none"), torch_plant(plant))  # starts given below
+                # the baselines in float64 (their starts are given below)
+                base = ReachMDP(spec, dataclasses.replace(env, prior="none"), torch_plant(plant), dtype=torch.float64)
                 ik_tasks = Tasks(targets, payloads, ik_p.clone())
                 results = {
                     "ik_open_loop": jacobian_rollout(jac_model, base, ik_tasks, steps=0),

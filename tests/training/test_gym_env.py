@@ -63,7 +63,8 @@ def test_same_seed_same_episode(sag_level):
 
 
 def test_same_transition_and_reward_as_the_vec_env(sag_level):
-    cfg = dataclasses.replace(CFG, prior="none", num_envs=1, task_pool_size=0)
+    # the same arithmetic on both sides (the gymnasium env runs in float64), so the laws can be compared to 1e-6
+    cfg = dataclasses.replace(CFG, prior="none", num_envs=1, task_pool_size=0, state_dtype="float64")
     vec = SoftArmVecEnv(sag_level, cfg, seed=0)
     gym_env = SoftArmReachEnv(sag_level, cfg)
     obs, _ = gym_env.reset(

@@ -111,8 +111,8 @@ def test_actions_change_pressures_by_the_scale_and_clipping_is_counted(pcc, spec
     a = torch.full((32, 6), 0.5)
     a[:, 0] = 3.0  # leaves [-1, 1]: clipped to 1
     _, _, _, extras = env.step(a)
-    upper = torch.as_tensor(spec.pressure_bounds[1], dtype=torch.float64)
-    expected = torch.minimum(p0 + torch.tensor([10e3] + [5e3] * 5, dtype=torch.float64), upper)
+    upper = torch.as_tensor(spec.pressure_bounds[1], dtype=env.pressures.dtype)
+    expected = torch.minimum(p0 + torch.tensor([10e3] + [5e3] * 5, dtype=env.pressures.dtype), upper)
     assert torch.allclose(env.pressures, expected)
     assert float(extras["log"]["/clip/action_fraction"]) == pytest.approx(1 / 6)
     assert env.clipping_fractions()["action"] == pytest.approx(1 / 6)
