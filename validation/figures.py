@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -45,32 +46,49 @@ def plot_mae_vs_payload(report: ValidationReport, path: str | Path, metric: str 
     return save_figure(fig, path)
 
 
-def plot_tracking(report: ValidationReport, level: str, path: str | Path) -> Path:
-    """Targets vs FE tips of a level's open-loop IK, xy and xz projections, one column per payload."""
+VIEWS = ((0, 1, "xy"), (0, 2, "xz"))
+"""The two projections of the tracking figures: (horizontal axis, vertical axis, name)."""
+
+
+def _tracking_grid(
+    rows: list[str], payloads: list[float], draw: Callable[..., None], width: float = 3.2
+) -> tuple[Any, Any]:
+    """A figure with an xy and an xz panel per row label (stacked) and one column per payload.
+
+    `draw(ax, row, payload, a, b)` fills one panel with coordinates a (horizontal) and b (vertical).
+    """
     plt = pyplot()
-    keys = sorted(k for k in report.points if k[0] == level)
-    trajs = sorted({k[1] for k in keys})
-    payloads = sorted({k[2] for k in keys})
     fig, axes = plt.subplots(
-        2 * len(trajs),
+        2 * len(rows),
         len(payloads),
-        figsize=(3.2 * len(payloads), 3.0 * 2 * len(trajs)),
+        figsize=(width * len(payloads), 3.0 * 2 * len(rows)),
         constrained_layout=True,
         squeeze=False,
     )
-    for i, traj in enumerate(trajs):
+    for i, row in enumerate(rows):
         for j, m in enumerate(payloads):
-            d = report.points[(level, traj, m)]
-            tgt, tip = to_mm(d["targets"]), to_mm(d["fe_tip"])
-            for k, (a, b, view) in enumerate(((0, 1, "xy"), (0, 2, "xz"))):
+            for k, (a, b, view) in enumerate(VIEWS):
                 ax = axes[2 * i + k, j]
-                ax.plot(tgt[:, a], tgt[:, b], "k.-", lw=0.8, ms=3, label="target")
-                ax.plot(tip[:, a], tip[:, b], "C3.", ms=4, label=f"{level} IK on FE")
-                ax.set_title(f"{traj}, {to_g(m):g} g ({view})", fontsize=9)
+                draw(ax, row, m, a, b)
+                ax.set_title(f"{row}, {to_g(m):g} g ({view})", fontsize=9)
                 ax.set_xlabel(f"{view[0]} [mm]", fontsize=8)
                 ax.set_ylabel(f"{view[1]} [mm]", fontsize=8)
                 ax.tick_params(labelsize=7)
                 ax.set_aspect("equal", adjustable="datalim")
+    return fig, axes
+
+
+def plot_tracking(report: ValidationReport, level: str, path: str | Path) -> Path:
+    """Targets vs FE tips of a level's open-loop IK, xy and xz projections, one column per payload."""
+    keys = sorted(k for k in report.points if k[0] == level)
+
+    def draw(ax: Any, traj: str, m: float, a: int, b: int) -> None:
+        d = report.points[(level, traj, m)]
+        tgt, tip = to_mm(d["targets"]), to_mm(d["fe_tip"])
+        ax.plot(tgt[:, a], tgt[:, b], "k.-", lw=0.8, ms=3, label="target")
+        ax.plot(tip[:, a], tip[:, b], "C3.", ms=4, label=f"{level} IK on FE")
+
+    fig, axes = _tracking_grid(sorted({k[1] for k in keys}), sorted({k[2] for k in keys}), draw)
     axes[0, 0].legend(fontsize=7)
     return save_figure(fig, path)
 
@@ -116,30 +134,18 @@ def plot_policy_tracking(report, trajectory: str, path: str | Path) -> Path:  # 
     """Targets vs final tips of every controller on every plant (xy and xz), one column per payload (Figs. 6-7)."""
     from .trajectories import trajectory as points_of
 
-    plt = pyplot()
     keys = [k for k in report.tips if k[2] == trajectory]
-    payloads = sorted({k[3] for k in keys})
-    plants = list(dict.fromkeys(k[1] for k in keys))
     controllers = list(dict.fromkeys(k[0] for k in keys))
     tgt = to_mm(points_of(trajectory))
-    fig, axes = plt.subplots(
-        2 * len(plants),
-        len(payloads),
-        figsize=(3.4 * len(payloads), 3.0 * 2 * len(plants)),
-        constrained_layout=True,
-        squeeze=False,
-    )
-    for i, plant in enumerate(plants):
-        for j, m in enumerate(payloads):
-            for k, (a, b, view) in enumerate(((0, 1, "xy"), (0, 2, "xz"))):
-                ax = axes[2 * i + k, j]
-                ax.plot(tgt[:, a], tgt[:, b], "k-", lw=1.0, label="target")
-                for c, controller in enumerate(controllers):
-                    tip = to_mm(report.tips[(controller, plant, trajectory, m)])
-                    ax.plot(tip[:, a], tip[:, b], ".", color=f"C{c}", ms=3, label=controller)
-                ax.set_title(f"{plant}, {to_g(m):g} g ({view})", fontsize=9)
-                ax.tick_params(labelsize=7)
-                ax.set_aspect("equal", adjustable="datalim")
+
+    def draw(ax: Any, plant: str, m: float, a: int, b: int) -> None:
+        ax.plot(tgt[:, a], tgt[:, b], "k-", lw=1.0, label="target")
+        for c, controller in enumerate(controllers):
+            tip = to_mm(report.tips[(controller, plant, trajectory, m)])
+            ax.plot(tip[:, a], tip[:, b], ".", color=f"C{c}", ms=3, label=controller)
+
+    plants = list(dict.fromkeys(k[1] for k in keys))
+    fig, axes = _tracking_grid(plants, sorted({k[3] for k in keys}), draw, width=3.4)
     axes[0, 0].legend(fontsize=6)
     fig.suptitle(f"{trajectory}: final tips after one episode per point")
     return save_figure(fig, path)
