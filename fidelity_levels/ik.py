@@ -31,6 +31,8 @@ import torch
 _MAX_DAMPING = 1e2  # [m^2] LM damping at which a row counts as stalled (steps ~1e-4 of the Gauss-Newton step)
 
 TipFunction = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
+JacobianFunction = Callable[[torch.Tensor, torch.Tensor], tuple[torch.Tensor, torch.Tensor]]
+"""(pressures (N, 6) [Pa], payload (N,) [kg]) -> (tip (N, 3) [m], d tip / d p (N, 3, 6) [m/Pa])."""
 
 
 @dataclass(frozen=True)
@@ -116,7 +118,7 @@ class StartTable:
 
 
 def _refine(
-    tip_fn: TipFunction,
+    jac_fn: JacobianFunction,
     x: torch.Tensor,
     tgt: torch.Tensor,
     m: torch.Tensor,
@@ -126,45 +128,49 @@ def _refine(
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Projected LM from unit-box starts x (N, 6) towards targets tgt (N, 3); returns (x, tip) after refinement.
 
-    Rows that have converged (regularisation gone and residual < tolerance / 10) or stalled (damping at its ceiling:
+    Rows that have converged (residual < tolerance / 10) or stalled (regularisation gone and damping at its ceiling:
     no step lowers the cost) are frozen and dropped from the working set, so stragglers cost only themselves.
+    Each trial point is evaluated with its Jacobian in one call, so an accepted step (most of them) already has the
+    Jacobian of the next iteration.
     """
     n = x.shape[0]
     dtype, device = x.dtype, x.device
     eye = torch.eye(6, dtype=dtype, device=device)
     fixed = span <= 0  # a chamber whose bounds coincide is not an unknown
     x = x.clone()
-    with torch.no_grad():
-        tip = tip_fn(lo + x * span, m)
+    tip, jac_p = jac_fn(lo + x * span, m)
+    jac = jac_p * span  # d tip / d x
     active = torch.arange(n, device=device)
     mu = torch.full((n,), settings.initial_damping, dtype=dtype, device=device)
     w = settings.regularisation
     for _ in range(settings.max_iterations):
-        xa, ta, ma, mua = x[active], tgt[active], m[active], mu[active]
-        tip_a, jac_p = _jacobian(tip_fn, lo + xa * span, ma)
+        xa, ta, ma, mua, tip_a, jac_a = x[active], tgt[active], m[active], mu[active], tip[active], jac[active]
         r = tip_a - ta
-        jac = jac_p * span  # d tip / d x
-        grad = torch.einsum("nij,ni->nj", jac, r) + w * xa
+        grad = torch.einsum("nij,ni->nj", jac_a, r) + w * xa
         free = ~(((xa <= 0.0) & (grad > 0.0)) | ((xa >= 1.0) & (grad < 0.0)) | fixed)
-        jf = jac * free[:, None, :]
+        jf = jac_a * free[:, None, :]
         h = jf.transpose(1, 2) @ jf + (w + mua)[:, None, None] * eye
         h = torch.where(free[:, :, None] & free[:, None, :], h, eye)
         dx = torch.linalg.solve(h, -(grad * free)[..., None])[..., 0]
         x_new = (xa + dx).clamp(0.0, 1.0)
-        with torch.no_grad():
-            tip_new = tip_fn(lo + x_new * span, ma)
+        tip_new, jac_new = jac_fn(lo + x_new * span, ma)
         cost = 0.5 * (r * r).sum(1) + 0.5 * w * (xa * xa).sum(1)
         cost_new = 0.5 * ((tip_new - ta) ** 2).sum(1) + 0.5 * w * (x_new * x_new).sum(1)
         better = cost_new < cost
         x[active] = torch.where(better[:, None], x_new, xa)
         tip[active] = torch.where(better[:, None], tip_new, tip_a)
+        jac[active] = torch.where(better[:, None, None], jac_new * span, jac_a)
         mu[active] = torch.where(better, mua / 3.0, mua * 4.0).clamp(1e-12, _MAX_DAMPING)
         w = w * settings.regularisation_decay if w > settings.regularisation_floor else 0.0
+        # a row is done once its tip is within a tenth of the tolerance, even while w > 0: what is left of the
+        # regularisation then moves the tip by less than that; it is stalled once no step lowers the pure
+        # least-squares cost (w = 0) even at the largest damping
+        done = (tip[active] - ta).norm(dim=1) < 0.1 * settings.tolerance
         if w == 0.0:
-            done = ((tip[active] - ta).norm(dim=1) < 0.1 * settings.tolerance) | (mu[active] >= _MAX_DAMPING)
-            active = active[~done]
-            if active.numel() == 0:
-                break
+            done |= mu[active] >= _MAX_DAMPING
+        active = active[~done]
+        if active.numel() == 0:
+            break
     return x, tip
 
 
@@ -177,6 +183,7 @@ def solve_ik(
     settings: IKSettings = IKSettings(),
     initial: torch.Tensor | None = None,
     table: StartTable | None = None,
+    jacobian_fn: JacobianFunction | None = None,
 ) -> IKResult:
     """Bounded IK for a batch of targets.
 
@@ -192,6 +199,7 @@ def solve_ik(
         settings: iteration and tolerance settings.
         initial: optional (B, 6) [Pa] warm start.
         table: nearest-neighbour start table (build it once with `StartTable` and reuse it).
+        jacobian_fn: tip and Jacobian in one call (e.g. an analytic one); default: three autograd passes of tip_fn.
 
     Returns:
         `IKResult` of tensors on the targets' device and dtype.
@@ -210,7 +218,12 @@ def solve_ik(
         first, skip = table.nearest(targets, 1)[0], 1
     else:
         first = uniform.pop(0)
-    x, tip = _refine(tip_fn, first, targets, m, lo, span, settings)
+    if jacobian_fn is None:
+
+        def jacobian_fn(p: torch.Tensor, m: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+            return tip_jacobian(tip_fn, p, m)
+
+    x, tip = _refine(jacobian_fn, first, targets, m, lo, span, settings)
     residual = (tip - targets).norm(dim=1)
     failed = torch.nonzero(residual >= settings.tolerance).flatten()
     # the retries are built for the failed targets only (the k-nearest search of the whole batch is not needed)
@@ -220,7 +233,7 @@ def solve_ik(
         k = len(retries)
         xs = torch.cat(retries, 0)
         tg, mm = targets[failed].repeat(k, 1), m[failed].repeat(k)
-        x2, tip2 = _refine(tip_fn, xs, tg, mm, lo, span, settings)
+        x2, tip2 = _refine(jacobian_fn, xs, tg, mm, lo, span, settings)
         res2 = (tip2 - tg).norm(dim=1).view(k, -1)
         # reached candidates ranked by pressure level, the others after them by residual
         score = torch.where(res2 < settings.tolerance, (x2 * x2).sum(1).view(k, -1), 1e6 + res2)

@@ -50,14 +50,14 @@ class PCCModel:
 
     # derivatives and inverse --------------------------------------------------------------------------------------
     def jacobian(self, pressures: np.ndarray) -> np.ndarray:
-        """d tip / d pressures, shape (B, 3, 6) [m/Pa], by reverse-mode autodiff in float64."""
-        p = torch.as_tensor(self.spec.validate_pressures(pressures), dtype=torch.float64)
-        rows = []
-        p.requires_grad_(True)
-        tip = kinematics.tip_position(p, self.spec)
-        for i in range(3):
-            rows.append(torch.autograd.grad(tip[:, i].sum(), p, retain_graph=i < 2)[0])
-        return torch.stack(rows, 1).numpy()
+        """d tip / d pressures, shape (B, 3, 6) [m/Pa], analytic (chain rule through the three PCC mappings)."""
+        return kinematics.tip_position_and_jacobian(self.spec.validate_pressures(pressures), self.spec)[1]
+
+    def tip_and_jacobian_torch(
+        self, pressures: torch.Tensor, payload: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Tip (B, 3) [m] and analytic Jacobian (B, 3, 6) [m/Pa] on tensors (no autograd graph); payload ignored."""
+        return kinematics.tip_position_and_jacobian(pressures, self.spec)
 
     def inverse(self, targets: np.ndarray, payload: np.ndarray | float = 0.0) -> IKResult:
         """Bounded IK: pressures (B, 6) [Pa] that put the PCC tip at `targets` (B, 3) [m].
@@ -89,6 +89,7 @@ class PCCModel:
             upper,
             self.ik_settings,
             table=self._table,
+            jacobian_fn=self.tip_and_jacobian_torch,
         )
         dt = targets.dtype
         return IKResult(res.pressures.to(dt), res.tip.to(dt), res.residual.to(dt), res.success)

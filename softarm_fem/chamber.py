@@ -67,6 +67,15 @@ def chamber_lengths(pressures: Array, spec: ArmSpec) -> Array:
     return chamber_stretches(pressures, spec) * rest
 
 
+def chamber_lengths_and_slopes(pressures: Array, spec: ArmSpec) -> tuple[Array, Array]:
+    """Chamber lengths (B, 6) [m] and their slopes d l_i / d p_i (B, 6) [m/Pa] (the law is per chamber, so the
+    Jacobian is diagonal): from lambda - lambda^-3 = c p, d lambda / d p = c / (1 + 3 lambda^-4)."""
+    ratio = asarray_like(load_ratio(spec), pressures)
+    rest = asarray_like([s.active_length for s in spec.segments for _ in range(CHAMBERS_PER_SEGMENT)], pressures)
+    lam = stretch_from_load(pressures * ratio)
+    return lam * rest, rest * ratio / (1.0 + 3.0 * lam**-4)
+
+
 def pressures_from_stretches(stretches: Array, spec: ArmSpec) -> Array:
     """Inverse of the chamber law: gauge pressure [Pa] (B, 6) that holds each chamber at `stretches` (B, 6)."""
     return (stretches - stretches**-3) / asarray_like(load_ratio(spec), stretches)

@@ -24,13 +24,15 @@ import numpy as np
 
 from . import _backend as B
 from ._backend import Array
-from .chamber import chamber_lengths
+from .chamber import chamber_lengths, chamber_lengths_and_slopes
 from .spec import CHAMBERS_PER_SEGMENT, ArmSpec
 
 PARTS = ("base_1", "arc_1", "cap_1", "connector", "base_2", "arc_2", "cap_2")
 """Names of the backbone pieces, in order from the mounting to the tip."""
 
 _SERIES_U2 = 1e-4  # below u^2 = 1e-4 the 3-term sinc series is exact to ~2e-16 (next term u^6/5040)
+_SLOPE_SERIES_U2 = 1e-2  # below u^2 = 1e-2 the 4-term series of d sinc / d u^2 is exact to ~1e-14 relative (next
+# term u^8/7983360); above, the closed form's cancellation (cos u - sinc u ~ -u^2/3) costs at most ~3e-14 relative
 
 
 def length_matrix(spec: ArmSpec, segment: int) -> np.ndarray:
@@ -66,6 +68,16 @@ def _sinc_of_u2(u2: Array) -> Array:
     return xp.where(small, 1.0 - u2 / 6.0 + u2 * u2 / 120.0, xp.sin(u) / u)
 
 
+def _sinc_slope_of_u2(u2: Array) -> Array:
+    """d sinc(u) / d(u^2) = (cos u - sinc u) / (2 u^2), smooth at u = 0 (value -1/6)."""
+    xp = B.namespace(u2)
+    small = u2 < _SLOPE_SERIES_U2
+    safe = xp.where(small, xp.ones_like(u2), u2)
+    u = xp.sqrt(safe)
+    series = -1.0 / 6.0 + u2 / 60.0 - u2 * u2 / 1680.0 + u2 * u2 * u2 / 90720.0
+    return xp.where(small, series, (xp.cos(u) - xp.sin(u) / u) / (2.0 * safe))
+
+
 def arc_pose(s: Array, a: Array, c: Array) -> tuple[Array, Array]:
     """Pose of an arc's end in its start frame: position (B, 3) [m] and rotation (B, 3, 3).
 
@@ -87,6 +99,34 @@ def arc_pose(s: Array, a: Array, c: Array) -> tuple[Array, Array]:
         -2,
     )
     return pos, rot
+
+
+def arc_point_jacobian(s: Array, a: Array, c: Array, r: Array) -> Array:
+    """d v / d(s, a, c), shape (B, 3, 3), of the point v = pos + R r that sits at r (B, 3) in the arc's end frame,
+    expressed in its start frame (`arc_pose`: pos, R).
+
+    With w = s - a r_x - c r_y and h = g w + sinc r_z the point is v = (a h + r_x, c h + r_y, sinc w + r_z (1 - g u^2)),
+    whose derivatives need only sinc, g and their slopes in u^2 (smooth at u = 0, like `arc_pose`).
+    """
+    xp = B.namespace(s)
+    rx, ry, rz = r[..., 0], r[..., 1], r[..., 2]
+    u2 = a * a + c * c
+    sinc, sinc_u2 = _sinc_of_u2(u2), _sinc_slope_of_u2(u2)
+    half = _sinc_of_u2(0.25 * u2)
+    g = 0.5 * half * half  # (1 - cos u) / u^2
+    g_u2 = 0.25 * half * _sinc_slope_of_u2(0.25 * u2)  # d g / d u^2
+    w = s - a * rx - c * ry
+    h = g * w + sinc * rz
+    # d/da of any f(u^2) is 2 a f'(u^2); likewise for c
+    h_a = 2.0 * a * (g_u2 * w + sinc_u2 * rz) - g * rx
+    h_c = 2.0 * c * (g_u2 * w + sinc_u2 * rz) - g * ry
+    z_u2 = sinc_u2 * w - rz * (g + u2 * g_u2)  # d v_z / d u^2 at fixed w
+    rows = [
+        xp.stack([a * g, h + a * h_a, a * h_c], -1),
+        xp.stack([c * g, c * h_a, h + c * h_c], -1),
+        xp.stack([sinc, 2.0 * a * z_u2 - sinc * rx, 2.0 * c * z_u2 - sinc * ry], -1),
+    ]
+    return xp.stack(rows, -2)
 
 
 @dataclass(frozen=True)
@@ -198,3 +238,47 @@ def tip_pose(pressures: Array, spec: ArmSpec) -> tuple[Array, Array]:
 def tip_position(pressures: Array, spec: ArmSpec) -> Array:
     """PCC tip position (B, 3) [m] in the world frame for gauge pressures (B, 6) [Pa]."""
     return tip_pose(pressures, spec)[0]
+
+
+def tip_position_and_jacobian(pressures: Array, spec: ArmSpec) -> tuple[Array, Array]:
+    """PCC tip position (B, 3) [m] and its analytic Jacobian d tip / d p (B, 3, 6) [m/Pa] (world frame).
+
+    Chain rule through the three mappings: the chamber law is per chamber (diagonal slopes), the bend state is
+    linear in the chamber lengths ((s, a, c) = M^-1 l), and the tip moves with module j's bend state as
+    R_0 R_j d v_j / d(s, a, c), where R_j is the frame at the start of arc j and v_j the tip seen from there
+    (`arc_point_jacobian`). About 3x cheaper than three reverse-mode passes, and exact (no autograd graph).
+    """
+    lengths, slopes = chamber_lengths_and_slopes(pressures, spec)
+    pieces = _pieces(lengths, spec)
+    pos = B.zeros_like(lengths[..., :3])
+    rot = B.eye_like(3, pos.shape[:-1], pos)
+    arcs = []  # (frame at the start of the arc, its (s, a, c), its end pose)
+    for _name, rest_len, sac in pieces:
+        if sac is None:
+            pos = pos + rest_len * rot[..., :, 2]
+        else:
+            d_pos, d_rot = arc_pose(*sac)
+            arcs.append((rot, sac, d_pos, d_rot))
+            pos = pos + (rot @ d_pos[..., None])[..., 0]
+            rot = rot @ d_rot
+    # the tip seen from the end of each arc, accumulated from the tip backwards
+    r = B.zeros_like(pos)
+    after: list[Array] = []
+    k = len(arcs)
+    for _name, rest_len, sac in reversed(pieces):
+        if sac is None:
+            r = r + B.asarray_like([0.0, 0.0, rest_len], r)
+        else:
+            k -= 1
+            after.append(r)
+            _, _, d_pos, d_rot = arcs[k]
+            r = d_pos + (d_rot @ r[..., None])[..., 0]
+    after.reverse()
+    rot0 = B.asarray_like(spec.mounting.rotation, pos)
+    blocks = []
+    for j, ((frame, sac, _, _), r_j) in enumerate(zip(arcs, after, strict=True)):
+        minv = B.asarray_like(np.linalg.inv(length_matrix(spec, j)), pos)
+        d_tip = rot0 @ frame @ arc_point_jacobian(*sac, r_j) @ minv  # d tip / d l_j (B, 3, 3)
+        blocks.append(d_tip * slopes[..., None, CHAMBERS_PER_SEGMENT * j : CHAMBERS_PER_SEGMENT * (j + 1)])
+    base = B.asarray_like(spec.mounting.base_position, pos)
+    return base + pos @ rot0.T, B.namespace(pos).concatenate(blocks, -1)

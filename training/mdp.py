@@ -77,10 +77,9 @@ def pcc_prior(spec: Any) -> TorchPrior:
     pcc = PCCModel(spec)
 
     def prior(targets: torch.Tensor, payload: torch.Tensor) -> torch.Tensor:
-        # The IK's Jacobians use autograd, and resets happen inside rsl-rl's `torch.inference_mode()` rollout:
-        # leave inference mode and work on ordinary copies of the inputs.
-        with torch.inference_mode(False), torch.enable_grad():
-            p = pcc.inverse_torch(targets.clone(), payload.clone()).pressures.detach()
+        # the PCC IK's Jacobian is analytic (no autograd graph), so it also runs inside rsl-rl's inference-mode rollout
+        with torch.no_grad():
+            p = pcc.inverse_torch(targets, payload).pressures
         return p.to(dtype=targets.dtype, device=targets.device)
 
     return prior

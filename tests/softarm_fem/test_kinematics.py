@@ -10,7 +10,16 @@ from hypothesis.extra.numpy import arrays
 
 from softarm_fem import SegmentSpec, default_arm
 from softarm_fem.chamber import chamber_lengths
-from softarm_fem.kinematics import PARTS, arc_parameters, backbone, tip_pose, tip_position
+from softarm_fem.kinematics import (
+    PARTS,
+    _sinc_of_u2,
+    _sinc_slope_of_u2,
+    arc_parameters,
+    backbone,
+    tip_pose,
+    tip_position,
+    tip_position_and_jacobian,
+)
 
 SPEC = default_arm()
 pressures = arrays(np.float64, (6,), elements=st.floats(0.0, 200e3))
@@ -115,3 +124,38 @@ def test_backbone_ends_at_the_tip_and_has_the_right_lengths():
         assert s - 1e-5 < poly <= s + 1e-12
     # frames stay orthonormal and tangent to the curve
     assert np.allclose(np.einsum("nij,nkj->nik", bb.rotations[0], bb.rotations[0]), np.eye(3), atol=1e-12)
+
+
+def _autograd_jacobian(p: np.ndarray) -> np.ndarray:
+    pt = torch.tensor(p, requires_grad=True)
+    tip = tip_position(pt, SPEC)
+    rows = [torch.autograd.grad(tip[:, i].sum(), pt, retain_graph=True)[0] for i in range(3)]
+    return torch.stack(rows, 1).numpy()
+
+
+def test_analytic_jacobian_equals_autograd():
+    # random poses, plus the straight arm (kappa = 0 in both modules), pure elongation, one module straight, and
+    # bends with u^2 on either side of the series switches of sinc and of its slope (1e-4 and 1e-2)
+    rng = np.random.default_rng(11)
+    lower, upper = SPEC.pressure_bounds
+    p = rng.uniform(lower, upper, (64, 6))
+    p[0], p[1], p[2, :3] = 0.0, 80e3, 0.0
+    p[3:9] = 60e3
+    p[3:9, 0] += np.array([20.0, 200.0, 2e3, 4e3, 8e3, 20e3])  # u from ~1e-4 to ~0.3 rad in module 1
+    tip, jac = tip_position_and_jacobian(p, SPEC)
+    reference = _autograd_jacobian(p)
+    assert np.array_equal(tip, tip_position(p, SPEC))
+    # both are exact derivatives: they differ only by round-off (|J| ~ 1e-6 m/Pa)
+    assert np.abs(jac - reference).max() < 1e-12 * np.abs(reference).max()
+    tip_t, jac_t = tip_position_and_jacobian(torch.tensor(p), SPEC)
+    assert np.abs(jac_t.numpy() - jac).max() < 1e-13 * np.abs(reference).max()
+
+
+def test_sinc_slope_is_the_derivative_across_the_series_switch():
+    u2 = np.array([1e-8, 1e-4, 0.99e-2, 1.01e-2, 0.5, 4.0])
+    h = 1e-4  # the series branch of sinc also holds for u^2 < 0, so u2 - h may cross zero
+    fd = (_sinc_of_u2(u2 + h) - _sinc_of_u2(u2 - h)) / (2 * h)
+    # central differences: truncation h^2 |d^3 sinc / d(u^2)^3| / 6 < 1e-11, round-off ~ 2e-16 / h = 2e-12; a wrong
+    # series coefficient would show at 1e-6 or more
+    assert np.abs(_sinc_slope_of_u2(u2) - fd).max() < 1e-10
+    assert _sinc_slope_of_u2(np.zeros(1))[0] == pytest.approx(-1.0 / 6.0, abs=1e-16)
