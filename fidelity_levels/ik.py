@@ -86,6 +86,15 @@ def tip_jacobian(tip_fn: TipFunction, p: torch.Tensor, payload: torch.Tensor) ->
         return _jacobian(tip_fn, p.clone(), payload.clone())
 
 
+def level_tip_jacobian(level: object, p: torch.Tensor, payload: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Tip (N, 3) [m] and Jacobian (N, 3, 6) [m/Pa] of a torch level: its own `tip_and_jacobian_torch` where it has
+    one (PCC: analytic), else `tip_jacobian` of its `tip_position_torch` (autograd)."""
+    own = getattr(level, "tip_and_jacobian_torch", None)
+    if own is not None:
+        return own(p, payload)
+    return tip_jacobian(level.tip_position_torch, p, payload)  # type: ignore[attr-defined]
+
+
 def _jacobian(tip_fn: TipFunction, p: torch.Tensor, payload: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     with torch.enable_grad():
         p = p.detach().requires_grad_(True)

@@ -40,7 +40,12 @@ class FidelityLevel(Protocol):
 
 @runtime_checkable
 class TorchLevel(FidelityLevel, Protocol):
-    """A fidelity level that also runs batched in torch (CPU or GPU): the levels that RL trains on."""
+    """A fidelity level that also runs batched in torch (CPU or GPU): the levels that RL trains on.
+
+    A level may also offer `tip_and_jacobian_torch(pressures, payload) -> (tip (batch, 3) [m], d tip / d pressures
+    (batch, 3, 6) [m/Pa])` when it knows its Jacobian in closed form (PCC does); `fidelity_levels.ik.level_tip_jacobian`
+    uses it and otherwise differentiates `tip_position_torch` by autograd.
+    """
 
     def tip_position_torch(self, pressures: torch.Tensor, payload: torch.Tensor) -> torch.Tensor:
         """Tip positions (batch, 3) [m] for pressures (batch, 6) [Pa] and payload (batch,) [kg].

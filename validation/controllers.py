@@ -11,7 +11,7 @@ from __future__ import annotations
 import torch
 
 from fidelity_levels import TorchLevel
-from fidelity_levels.ik import tip_jacobian
+from fidelity_levels.ik import level_tip_jacobian
 from training.evaluation import RolloutResult
 from training.mdp import ReachMDP, Tasks
 
@@ -41,7 +41,7 @@ def jacobian_rollout(
     eye = torch.eye(3, dtype=mdp.dtype, device=mdp.device)
     clipped = 0
     for _ in range(steps):
-        _, jac = tip_jacobian(lambda p, m: model.tip_position_torch(p, m).to(mdp.dtype), pressures, payloads)
+        _, jac = level_tip_jacobian(model, pressures, payloads)
         j = jac.to(mdp.dtype) * mdp.cfg.action_scale  # [m per unit action]
         e = targets - tip
         a = (j.transpose(1, 2) @ torch.linalg.solve(j @ j.transpose(1, 2) + damping**2 * eye, e[..., None]))[..., 0]

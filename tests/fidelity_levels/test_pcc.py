@@ -90,3 +90,19 @@ def test_ik_input_errors(model):
         model.inverse(np.zeros((2, 2)))
     with pytest.raises(ValueError, match="finite"):
         model.inverse(np.array([[np.nan, 0, 0]]))
+
+
+def test_level_jacobian_analytic_and_autograd_agree(model):
+    from fidelity_levels.ik import level_tip_jacobian
+
+    class AutogradOnly:  # a level that offers no Jacobian of its own
+        tip_position_torch = staticmethod(model.tip_position_torch)
+
+    rng = np.random.default_rng(5)
+    lower, upper = SPEC.pressure_bounds
+    p = torch.as_tensor(rng.uniform(lower, upper, (16, 6)))
+    m = torch.zeros(16, dtype=torch.float64)
+    tip_a, jac_a = level_tip_jacobian(model, p, m)
+    tip_g, jac_g = level_tip_jacobian(AutogradOnly(), p, m)
+    assert torch.equal(tip_a, tip_g)
+    assert (jac_a - jac_g).abs().max() < 1e-12 * jac_g.abs().max()
