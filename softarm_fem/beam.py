@@ -23,7 +23,7 @@ import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import exudyn as exu
 import numpy as np
@@ -31,6 +31,7 @@ from exudyn import itemInterface as ei
 
 Formulation = Literal["ge_beam", "ancf_cable"]
 FORMULATIONS: tuple[str, ...] = ("ge_beam", "ancf_cable")
+WARM_PREDICTORS: tuple[str, ...] = ("displacement", "world", "local", "secant", "strain")
 
 
 class SolverNotConvergedError(RuntimeError):
@@ -92,10 +93,22 @@ class StaticSolverSettings:
     numerical_jacobian: bool = True  # DESIGN.md: the GE beam's analytic Jacobian stalls Newton for stiff EA
     warm_start: bool = True  # re-solve from the previous displacement with one load step before going cold
     warm_max_iterations: int = 15  # [-] a warm attempt that needs more is abandoned for the cold path (a good
-    # warm start converges in 3-8; measured on the 50-point bench loop, 15 saves more cold solves than 10 costs)
-    warm_predictor: str = "secant"  # "displacement" (raw increment), "world"/"local" (rotation transported), or
-    # "secant": "local" plus a linear extrapolation of the deformation along the last reference step (sequences)
-    modified_newton_warm: bool = False  # warm attempts reuse the Jacobian (modified Newton); measured no faster
+    # warm start converges in 2-4; measured on the 50-point bench loop, 15 saves more cold solves than 10 costs)
+    warm_predictor: str = "strain"  # start of a warm attempt after the reference moved (`WARM_PREDICTORS`):
+    # "displacement" (raw increment), "world"/"local" (rotation transported), "secant" ("local" plus a linear
+    # extrapolation of the node deformation along the last reference step), or "strain" (GE beam; ANCF: "secant"):
+    # each element's strain (its relative node transform minus the reference one) extrapolated along the last
+    # reference steps, then integrated from the clamp. The strain is what the internal forces depend on, so the stiff
+    # connector starts unstrained: on the bench loop Newton needs 2 iterations instead of 5 (and no cold fallback)
+    modified_newton_warm: bool = False  # numerical-Jacobian warm attempts reuse the Jacobian; measured no faster
+    warm_analytic_jacobian: bool = True  # GE beam: first warm attempt with Exudyn's analytic Jacobian and modified
+    # Newton, then (if it fails) the numerical warm attempt. That Jacobian holds the material stiffness only (no
+    # geometric stiffness), so Newton converges linearly (6-7 iterations on the bench loop), but an iteration costs
+    # 0.1 ms (Jacobian kept) to 0.4 ms against ~1 ms with the numerical Jacobian. Same answer: both attempts stop at
+    # the same residual tolerance. ANCF cable: numerical only (measured 2 ms per warm solve against 4)
+    warm_analytic_max_iterations: int = 25  # [-] cap of the analytic warm attempt (at most `max_iterations`);
+    # measured on nearest-neighbour ordered random batches (`fidelity_levels.fem.warm_start_order`): with 25 it
+    # converges where the numerical attempt fails, and a third as many samples go cold as with 12
 
 
 @dataclass
@@ -111,6 +124,7 @@ class StaticResult:
         time_s: wall time of the solve [s].
         warm: whether the accepted attempt was a warm (one-step) re-solve.
         load_steps: load steps of the accepted attempt [-].
+        analytic: whether the accepted attempt used Exudyn's analytic Jacobian (`warm_analytic_jacobian`).
     """
 
     positions: np.ndarray
@@ -120,6 +134,7 @@ class StaticResult:
     time_s: float
     warm: bool
     load_steps: int
+    analytic: bool = False
 
     @property
     def tip(self) -> np.ndarray:
@@ -263,6 +278,108 @@ def _minimal_rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.eye(3)[None] + vx + np.einsum("kij,kjl->kil", vx, vx) * scale[:, None, None]
 
 
+def _relative_transforms(positions: np.ndarray, rotations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Transforms from each node frame to the next: rotations R_k^T R_(k+1), shape (N, 3, 3), and translations
+    R_k^T (p_(k+1) - p_k) in frame k, shape (N, 3) [m], for nodes (N+1, 3) and frames (N+1, 3, 3)."""
+    rt = np.swapaxes(rotations[:-1], 1, 2)
+    return rt @ rotations[1:], np.einsum("kij,kj->ki", rt, np.diff(positions, axis=0))
+
+
+def _element_strains(
+    ref_positions: np.ndarray,
+    ref_rotations: np.ndarray,
+    positions: np.ndarray,
+    rotations: np.ndarray,
+    lengths: np.ndarray,
+) -> np.ndarray:
+    """Strain of each element: its relative node transform G relative to the reference one G0, per unit length.
+
+    Args:
+        ref_positions, ref_rotations: stress-free reference nodes (N+1, 3) [m] and frames (N+1, 3, 3).
+        positions, rotations: deformed nodes (N+1, 3) [m] and frames (N+1, 3, 3).
+        lengths: element lengths (N,) [m].
+
+    Returns:
+        Shape (N, 6): translation of G0^-1 G (in the frame of G0) and rotation vector of its rotation, both over
+        the element length [-, 1/m]. Zero for the reference; invariant under a rigid motion of the whole rod.
+    """
+    r0, t0 = _relative_transforms(ref_positions, ref_rotations)
+    r, t = _relative_transforms(positions, rotations)
+    r0t = np.swapaxes(r0, 1, 2)
+    strain = np.concatenate([np.einsum("kij,kj->ki", r0t, t - t0), _rotvec_log(r0t @ r)], axis=1)
+    return strain / lengths[:, None]
+
+
+def _integrate_strains(
+    ref_positions: np.ndarray,
+    ref_rotations: np.ndarray,
+    strains: np.ndarray,
+    lengths: np.ndarray,
+    base_position: np.ndarray,
+    base_rotation: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Inverse of `_element_strains`: node positions (N+1, 3) [m] and frames (N+1, 3, 3) of a rod along the given
+    reference with the given element strains (N, 6), node 0 at the base pose (position (3,) [m], frame (3, 3))."""
+    r0, t0 = _relative_transforms(ref_positions, ref_rotations)
+    d = strains * lengths[:, None]
+    r_rel = r0 @ _rotvec_exp(d[:, 3:])
+    t_rel = t0 + np.einsum("kij,kj->ki", r0, d[:, :3])
+    positions = np.empty_like(ref_positions)
+    rotations = np.empty_like(ref_rotations)
+    positions[0], rotations[0] = base_position, base_rotation
+    for k in range(len(lengths)):  # a chain: each node frame follows from the one before
+        positions[k + 1] = positions[k] + rotations[k] @ t_rel[k]
+        rotations[k + 1] = rotations[k] @ r_rel[k]
+    return positions, rotations
+
+
+def _extrapolation_weights(points: Sequence[np.ndarray], new: np.ndarray) -> np.ndarray:
+    """Lagrange weights that extrapolate values given at the points of a path to a new point.
+
+    The path parameter is the arc length along the polyline through `points` (1 to 3 of them, oldest first); the new
+    point sits past the last one by the projection of its step on the last step, clipped to [0, 1.5] last steps.
+    Quadratic through three points when the last two steps turn by less than ~25 deg (a smooth trajectory), linear
+    through the last two otherwise, constant for one point or a zero last step.
+
+    Returns:
+        Weights, shape (len(points),), summing to 1.
+    """
+    w = np.zeros(len(points))
+    w[-1] = 1.0
+    if len(points) < 2:
+        return w
+    last = points[-1] - points[-2]
+    n_last = float(np.linalg.norm(last))
+    if n_last < 1e-12:
+        return w
+    t_new = n_last + float(np.clip((new - points[-1]) @ last / n_last, 0.0, 1.5 * n_last))
+    t = [0.0, n_last]  # of points[-2], points[-1]
+    used = 2
+    if len(points) >= 3:
+        prev = points[-2] - points[-3]
+        n_prev = float(np.linalg.norm(prev))
+        if n_prev > 1e-12 and prev @ last >= 0.9 * n_prev * n_last:
+            t, used = [-n_prev, *t], 3
+    w[:] = 0.0
+    for i in range(used):
+        others = [t[j] for j in range(used) if j != i]
+        w[len(points) - used + i] = math.prod((t_new - tj) / (t[i] - tj) for tj in others)
+    return w
+
+
+class _Attempt(NamedTuple):
+    """One static solve attempt of `BeamChain.solve_static`."""
+
+    load_steps: int  # [-]
+    adaptive: bool  # let Exudyn shrink a failing load step
+    q0: np.ndarray  # start displacement (ODE2 coordinates)
+    ae0: np.ndarray  # start multipliers (AE coordinates)
+    numerical: bool  # numerical Jacobian (else Exudyn's analytic one)
+    modified: bool = False  # modified Newton (Jacobian reused while Newton contracts)
+    max_iterations: int | None = None  # [-] Newton iterations per load step; None: `max_iterations` of the settings
+    warm: bool = False  # a one-step re-solve from the predicted state (else cold, from the reference)
+
+
 class BeamChain:
     """A clamped chain of beam elements along a stress-free reference curve, built in Exudyn.
 
@@ -295,6 +412,8 @@ class BeamChain:
     ) -> None:
         if formulation not in FORMULATIONS:
             raise ValueError(f"formulation {formulation!r} is not one of {FORMULATIONS}")
+        if settings is not None and settings.warm_predictor not in WARM_PREDICTORS:
+            raise ValueError(f"warm_predictor {settings.warm_predictor!r} is not one of {WARM_PREDICTORS}")
         positions = np.asarray(positions, dtype=float)
         rotations = np.asarray(rotations, dtype=float)
         if positions.ndim != 2 or positions.shape[1] != 3 or positions.shape[0] < 2:
@@ -334,7 +453,7 @@ class BeamChain:
         self._masses: list[tuple[int, float]] = []
         self._assembled = False
         self._last_good_ode2: np.ndarray | None = None
-        self._history: list[tuple[np.ndarray, np.ndarray]] = []  # (reference, deformation) of the last solves
+        self._history: list[tuple[np.ndarray, np.ndarray]] = []  # (reference, deformation) of the last 3 solves
         self._static_solver: exu.MainSolverStatic | None = None  # kept: re-initialising it costs time
         self._last_good_ae: np.ndarray | None = None
         self._build()
@@ -543,7 +662,12 @@ class BeamChain:
         self._assembled = True
 
     def _simulation_settings(
-        self, load_steps: int, adaptive: bool, modified: bool = False, max_iterations: int | None = None
+        self,
+        load_steps: int,
+        adaptive: bool,
+        modified: bool = False,
+        max_iterations: int | None = None,
+        numerical: bool | None = None,
     ) -> exu.SimulationSettings:
         s = self.settings
         ss = exu.SimulationSettings()
@@ -555,7 +679,8 @@ class BeamChain:
         ss.staticSolver.newton.relativeTolerance = s.relative_tolerance
         ss.staticSolver.newton.absoluteTolerance = self._absolute_tolerance()
         ss.staticSolver.newton.maxIterations = s.max_iterations if max_iterations is None else max_iterations
-        ss.staticSolver.newton.numericalDifferentiation.forODE2 = s.numerical_jacobian
+        numerical = s.numerical_jacobian if numerical is None else numerical
+        ss.staticSolver.newton.numericalDifferentiation.forODE2 = numerical
         ss.staticSolver.numberOfLoadSteps = int(load_steps)
         ss.staticSolver.adaptiveStep = bool(adaptive)
         ss.staticSolver.minimumStepSize = 1e-3  # at most ~1000 sub-steps: fail instead of crawling forever
@@ -616,12 +741,12 @@ class BeamChain:
         self._ref_rot = rotations.copy()
         self._lengths = lengths
         self._ref_coords = new
-        for i, n in enumerate(self._nodes):
-            self.mbs.SetNodeParameter(n, "referenceCoordinates", [float(v) for v in new[i]])
-        for k, e in enumerate(self._elements):
-            self.mbs.SetObjectParameter(e, "length", float(lengths[k]))
+        for n, coords in zip(self._nodes, new.tolist(), strict=True):
+            self.mbs.SetNodeParameter(n, "referenceCoordinates", coords)
+        for e, length in zip(self._elements, lengths.tolist(), strict=True):
+            self.mbs.SetObjectParameter(e, "length", length)
         if not keep_configuration and self._last_good_ode2 is not None:
-            predicted = self._extrapolate(new) if self.settings.warm_predictor == "secant" else None
+            predicted = self._extrapolate(new) if self.settings.warm_predictor in ("secant", "strain") else None
             if predicted is not None:
                 self._last_good_ode2 = predicted
             elif self.formulation == "ge_beam":
@@ -650,38 +775,53 @@ class BeamChain:
         return np.concatenate([disp[:, :3], _rotvec_log(local)], axis=1)
 
     def _coordinates_from_deformation(self, ref: np.ndarray, d: np.ndarray, q: np.ndarray) -> np.ndarray:
-        per = ref.shape[1]
-        idx = self._coord_index[:, None] + np.arange(per)[None, :]
-        q = q.copy()
         if self.formulation != "ge_beam":
+            idx = self._coord_index[:, None] + np.arange(ref.shape[1])[None, :]
+            q = q.copy()
             q[idx] = d
             return q
-        r = np.einsum("kij,kjl->kil", rotation_from_euler_parameters(ref[:, 3:]), _rotvec_exp(d[:, 3:]))
-        ep = euler_parameters_batch(r)
-        ep[np.einsum("ij,ij->i", ep, ref[:, 3:]) < 0] *= -1.0
-        disp = np.concatenate([d[:, :3], ep - ref[:, 3:]], axis=1)
-        q[idx] = disp
+        rot = np.einsum("kij,kjl->kil", rotation_from_euler_parameters(ref[:, 3:]), _rotvec_exp(d[:, 3:]))
+        return self._coordinates_from_poses(ref, ref[:, :3] + d[:, :3], rot, q)
+
+    def _coordinates_from_poses(self, ref: np.ndarray, pos: np.ndarray, rot: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """GE beam: coordinates `q` (copied) with the nodes moved to positions (N+1, 3) [m] and frames (N+1, 3, 3)
+        relative to the reference coordinates `ref` (N+1, 7)."""
+        ep = euler_parameters_batch(rot)
+        ep[np.einsum("ij,ij->i", ep, ref[:, 3:]) < 0] *= -1.0  # the quaternion nearest the reference one
+        idx = self._coord_index[:, None] + np.arange(7)[None, :]
+        q = q.copy()
+        q[idx] = np.concatenate([pos - ref[:, :3], ep - ref[:, 3:]], axis=1)
         return q
 
-    def _remember(self) -> None:
-        """Store the converged state for the secant predictor (keeps the last two)."""
+    @property
+    def _strain_predictor(self) -> bool:
+        return self.formulation == "ge_beam" and self.settings.warm_predictor == "strain"
+
+    def _remember(self, pos: np.ndarray, rot: np.ndarray) -> None:
+        """Store the converged state, nodes (N+1, 3) [m] and frames (N+1, 3, 3), for the predictor (last three)."""
         assert self._last_good_ode2 is not None
-        self._history = [
-            *self._history[-1:],
-            (self._ref_coords.copy(), self._deformation(self._ref_coords, self._last_good_ode2)),
-        ]
+        if self._strain_predictor:
+            d = _element_strains(self._ref_pos, self._ref_rot, pos, rot, self._lengths)
+        else:
+            d = self._deformation(self._ref_coords, self._last_good_ode2)
+        self._history = [*self._history[-2:], (self._ref_coords.copy(), d)]
 
     def _extrapolate(self, new: np.ndarray) -> np.ndarray | None:
-        """Secant predictor: D = D1 + a (D1 - D0), a the projection of the new reference step on the last one
-        (clipped to [0, 1.5]); None without two previous solves."""
-        if len(self._history) < 2 or self._last_good_ode2 is None:
+        """Predicted coordinates for the new reference coordinates `new` (already set): the stored deformations
+        extrapolated along the reference path (`_extrapolation_weights`). "strain": element strains of up to the
+        last three solves, integrated from the clamp; "secant": node deformations of the last two, D1 + a (D1 - D0).
+        None without history (for "secant": without two solves)."""
+        strain = self._strain_predictor
+        history = self._history if strain else self._history[-2:]
+        if self._last_good_ode2 is None or len(history) < (1 if strain else 2):
             return None
-        (ref0, d0), (ref1, d1) = self._history
-        step = (ref1 - ref0)[:, :3].ravel()
-        nxt = (new - ref1)[:, :3].ravel()
-        norm2 = float(step @ step)
-        a = float(np.clip(nxt @ step / norm2, 0.0, 1.5)) if norm2 > 1e-24 else 0.0
-        return self._coordinates_from_deformation(new, d1 + a * (d1 - d0), self._last_good_ode2)
+        w = _extrapolation_weights([ref[:, :3].ravel() for ref, _ in history], new[:, :3].ravel())
+        d = sum(wk * dk for wk, (_, dk) in zip(w, history, strict=True))
+        if not strain:
+            return self._coordinates_from_deformation(new, d, self._last_good_ode2)
+        base = (self._ref_pos[0], self._clamp_rotation @ self._ref_rot[0])  # the clamp pose of node 0
+        pos, rot = _integrate_strains(self._ref_pos, self._ref_rot, d, self._lengths, *base)
+        return self._coordinates_from_poses(new, pos, rot, self._last_good_ode2)
 
     def _transport_deformation(self, old: np.ndarray, new: np.ndarray, q: np.ndarray) -> np.ndarray:
         """Warm-start displacement for a moved reference: keep each node's displacement (world frame) and its
@@ -743,22 +883,14 @@ class BeamChain:
             mbs.SetObjectParameter(d, "damping", self._damper_matrix(k))
 
     # ------------------------------------------------------------------------------------------------ statics
-    def _attempt(
-        self,
-        load_steps: int,
-        adaptive: bool,
-        q0: np.ndarray,
-        ae0: np.ndarray,
-        modified: bool = False,
-        max_iterations: int | None = None,
-    ) -> tuple[bool, int, float]:
+    def _attempt(self, a: _Attempt) -> tuple[bool, int, float]:
         sd = self.mbs.systemData
-        sd.SetODE2Coordinates(q0.tolist(), configuration=exu.ConfigurationType.Initial)
-        if ae0.size:
-            sd.SetAECoordinates(ae0.tolist(), configuration=exu.ConfigurationType.Initial)
+        sd.SetODE2Coordinates(a.q0.tolist(), configuration=exu.ConfigurationType.Initial)
+        if a.ae0.size:
+            sd.SetAECoordinates(a.ae0.tolist(), configuration=exu.ConfigurationType.Initial)
         solver = self._static_solver if self._static_solver is not None else exu.MainSolverStatic()
         self._static_solver = solver
-        ss = self._simulation_settings(load_steps, adaptive, modified, max_iterations)
+        ss = self._simulation_settings(a.load_steps, a.adaptive, a.modified, a.max_iterations, a.numerical)
         try:
             ok = bool(solver.SolveSystem(self.mbs, ss))
         except (exu.SolverError, exu.ExudynError, RuntimeError, ValueError):  # singular Jacobian, diverged
@@ -774,9 +906,10 @@ class BeamChain:
     def solve_static(self, warm: bool | None = None, cold: bool = True) -> StaticResult:
         """Solve the static equilibrium under the current loads and reference curve.
 
-        A warm attempt (one load step from the previous displacement) is tried first when a previous solution
-        exists; then cold attempts from the stress-free reference with `load_steps`, 4x more on each failure,
-        up to `max_refinements` times.
+        Warm attempts (one load step from the predicted displacement, see `set_reference`) come first when a
+        previous solution exists: with the analytic Jacobian (`warm_analytic_jacobian`), then with the numerical one;
+        then cold attempts from the stress-free reference with `load_steps`, 4x more on each failure, up to
+        `max_refinements` times. All attempts stop at the same residual tolerance.
 
         Args:
             warm: override `settings.warm_start`.
@@ -795,33 +928,37 @@ class BeamChain:
         sd = self.mbs.systemData
         n2 = len(sd.GetODE2Coordinates(configuration=exu.ConfigurationType.Current))
         nae = len(sd.GetAECoordinates(configuration=exu.ConfigurationType.Current))
-        # (load steps, adaptive stepping, start displacement, start multipliers, modified Newton, is warm)
-        attempts: list[tuple[int, bool, np.ndarray, np.ndarray, bool, bool]] = []
+        attempts: list[_Attempt] = []
         if warm and self._last_good_ode2 is not None:
-            attempts.append((1, False, self._last_good_ode2, self._last_good_ae, s.modified_newton_warm, True))
+            q0, ae0 = self._last_good_ode2, self._last_good_ae
+            cap = min(s.warm_max_iterations, s.max_iterations)
+            if s.warm_analytic_jacobian and s.numerical_jacobian and self.formulation == "ge_beam":
+                analytic_cap = min(s.warm_analytic_max_iterations, s.max_iterations)
+                attempts.append(_Attempt(1, False, q0, ae0, False, True, analytic_cap, warm=True))
+            attempts.append(_Attempt(1, False, q0, ae0, s.numerical_jacobian, s.modified_newton_warm, cap, warm=True))
         steps = max(int(s.load_steps), 1)
         for _ in range(int(s.max_refinements) + 1 if cold else 0):
-            attempts.append((steps, s.adaptive_step, self._cold_start(n2), np.zeros(nae), False, False))
+            attempts.append(_Attempt(steps, s.adaptive_step, self._cold_start(n2), np.zeros(nae), s.numerical_jacobian))
             steps *= 4
         total_it = 0
         residual = float("nan")
-        for steps_k, adaptive, q0, ae0, modified, is_warm in attempts:
-            cap = min(s.warm_max_iterations, s.max_iterations) if is_warm else None
-            ok, it, residual = self._attempt(steps_k, adaptive, q0, ae0, modified, cap)
+        for a in attempts:
+            ok, it, residual = self._attempt(a)
             total_it += it
             if ok:
                 self._last_good_ode2 = np.asarray(sd.GetODE2Coordinates(configuration=exu.ConfigurationType.Current))
                 self._last_good_ae = np.asarray(sd.GetAECoordinates(configuration=exu.ConfigurationType.Current))
-                self._remember()
                 pos, rot = self.node_state()
+                self._remember(pos, rot)
                 return StaticResult(
                     positions=pos,
                     rotations=rot,
                     iterations=total_it,
                     residual=residual,
                     time_s=time.perf_counter() - t0,
-                    warm=is_warm,
-                    load_steps=steps_k,
+                    warm=a.warm,
+                    load_steps=a.load_steps,
+                    analytic=not a.numerical,
                 )
         # restore the last converged state so that a later warm start does not start from garbage
         if self._last_good_ode2 is not None:

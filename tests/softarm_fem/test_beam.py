@@ -12,6 +12,10 @@ from softarm_fem.beam import (
     BeamSection,
     SolverNotConvergedError,
     StaticSolverSettings,
+    _element_strains,
+    _extrapolation_weights,
+    _integrate_strains,
+    _rotvec_exp,
     arc_lengths,
     euler_parameters,
     rotation_from_euler_parameters,
@@ -72,6 +76,84 @@ def test_warm_resolve_after_moving_reference_equals_cold_build():
     assert warm.warm and not cold.warm
     # both converged to the Newton tolerance (1e-9 relative) on ~0.5 displacements
     assert np.max(np.abs(warm.positions - cold.positions)) < 1e-7
+
+
+def test_element_strains_round_trip_and_ignore_rigid_motion():
+    rng = np.random.default_rng(5)
+    ref_pos, ref_rot = arc(8, kappa=1.2)
+    lengths = arc_lengths(ref_pos, ref_rot)
+    assert np.max(np.abs(_element_strains(ref_pos, ref_rot, ref_pos, ref_rot, lengths))) < 1e-12
+    pos = ref_pos + 0.02 * rng.normal(size=ref_pos.shape)
+    rot = ref_rot @ _rotvec_exp(0.3 * rng.normal(size=(9, 3)))
+    strains = _element_strains(ref_pos, ref_rot, pos, rot, lengths)
+    back_pos, back_rot = _integrate_strains(ref_pos, ref_rot, strains, lengths, pos[0], rot[0])
+    assert np.max(np.abs(back_pos - pos)) < 1e-12 and np.max(np.abs(back_rot - rot)) < 1e-12
+    # a rigid motion of the deformed rod leaves its strains as they are
+    q = _rotvec_exp(np.array([[0.4, -1.1, 0.7]]))[0]
+    moved = _element_strains(ref_pos, ref_rot, pos @ q.T + [1.0, -2.0, 0.5], q @ rot, lengths)
+    assert np.max(np.abs(moved - strains)) < 1e-12
+
+
+def test_extrapolation_weights():
+    e = np.array([1.0, 2.0, -0.5]) / math.sqrt(5.25)
+    x = np.array([0.0, 1.0, 3.0])
+
+    def f(t):
+        return 0.3 - 1.2 * t + 0.7 * t**2
+
+    # a straight path with uneven steps: exact for a quadratic in the arc length
+    w = _extrapolation_weights([xk * e for xk in x], 4.5 * e)
+    assert abs(w @ f(x) - f(4.5)) < 1e-12 and abs(w.sum() - 1.0) < 1e-12
+    # the step beyond the last point is clipped to 1.5 last steps (x = 3 + 3)
+    assert abs(_extrapolation_weights([xk * e for xk in x], 100.0 * e) @ f(x) - f(6.0)) < 1e-12
+    # a corner (90 deg): linear through the last two points only
+    corner = [np.array([0.0, 0.0]), np.array([1.0, 0.0]), np.array([1.0, 1.0])]
+    w = _extrapolation_weights(corner, np.array([1.0, 1.5]))
+    assert np.allclose(w, [0.0, -0.5, 1.5], atol=1e-12)
+    # one point, or a zero last step: the last value
+    assert np.allclose(_extrapolation_weights(corner[:1], corner[1]), [1.0])
+    assert np.allclose(_extrapolation_weights([corner[0], corner[1], corner[1]], corner[2]), [0.0, 0.0, 1.0])
+
+
+def _loaded_arc_chain(**settings) -> BeamChain:
+    pos, rot = arc(8, kappa=0.5)
+    chain = BeamChain(pos, rot, SECTION, gravity=(0.0, 0.0, -2.0), settings=StaticSolverSettings(**settings))
+    chain.add_force(-1, [0.0, -3.0, 0.0])
+    chain.solve_static()
+    return chain
+
+
+def test_analytic_warm_attempt_gives_the_numerical_answer_and_falls_back():
+    fast = _loaded_arc_chain()
+    numerical = _loaded_arc_chain(warm_analytic_jacobian=False, warm_predictor="secant")
+    failing = _loaded_arc_chain(warm_analytic_max_iterations=1)  # one Newton step cannot converge: falls back
+    for kappa in (0.55, 0.6, 0.65, 0.7, 0.6):
+        pos, rot = arc(8, kappa=kappa)
+        results = []
+        for chain in (fast, numerical, failing):
+            chain.set_reference(pos, rot)
+            results.append(chain.solve_static())
+        a, n, f = results
+        assert a.warm and a.analytic
+        assert n.warm and not n.analytic
+        assert f.warm and not f.analytic and f.iterations > 1
+        # all converged to the same residual tolerance (1e-9 relative) on ~0.5 displacements
+        assert np.max(np.abs(a.positions - n.positions)) < 1e-8
+        assert np.max(np.abs(f.positions - n.positions)) < 1e-8
+
+
+def test_failed_warm_attempts_raise_and_the_cold_path_recovers():
+    chain = _loaded_arc_chain(warm_max_iterations=1, warm_analytic_max_iterations=1)
+    pos, rot = arc(8, kappa=1.5)
+    chain.set_reference(pos, rot)
+    with pytest.raises(SolverNotConvergedError) as info:
+        chain.solve_static(cold=False)
+    assert info.value.attempts == 2 and info.value.iterations == 2  # the analytic, then the numerical attempt
+    res = chain.solve_static()
+    assert not res.warm and not res.analytic
+    fresh = BeamChain(pos, rot, SECTION, gravity=(0.0, 0.0, -2.0))
+    fresh.add_force(-1, [0.0, -3.0, 0.0])
+    assert np.max(np.abs(res.positions - fresh.solve_static().positions)) < 1e-7
 
 
 def test_set_sections_equals_rebuild():

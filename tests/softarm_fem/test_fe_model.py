@@ -63,6 +63,23 @@ def test_warm_sequence_equals_fresh_solves(model):
         assert np.linalg.norm(s.tip - fresh.tip) < 1e-7
 
 
+def test_fast_warm_path_gives_the_numerical_answer_on_a_loop():
+    # a trajectory-like loop (both modules bending, the bending plane turning once): the default warm path (strain
+    # predictor, analytic Jacobian first) against the numerical-Jacobian path with the node-wise secant predictor
+    th = np.linspace(0.0, 2.0 * np.pi, 12, endpoint=False)
+    one = np.stack([0.5 * (1.0 + np.cos(th - 2.0 * np.pi * k / 3.0)) for k in range(3)], axis=1)
+    p = np.concatenate([0.36 * one, 0.29 * one], axis=1) * SPEC.pressure_bounds[1]
+    fast = ArmFEModel(SPEC)
+    numerical = ArmFEModel(SPEC)
+    numerical.chain.settings = replace(numerical.chain.settings, warm_predictor="secant", warm_analytic_jacobian=False)
+    a = fast.solve_sequence(p, np.full(len(p), 0.3))
+    b = numerical.solve_sequence(p, np.full(len(p), 0.3))
+    assert all(s.warm for s in a[1:])  # type: ignore[union-attr]
+    for x, y in zip(a, b, strict=True):
+        # both converged to the same residual tolerance: the tips agree to well below a micrometre
+        assert np.linalg.norm(x.tip - y.tip) < 1e-8  # type: ignore[union-attr]
+
+
 def test_backbone_output(model):
     s = model.solve(OUT_OF_PLANE, 0.1)
     assert s.positions.shape[0] == s.rotations.shape[0] == s.part.shape[0]
