@@ -26,7 +26,8 @@ def bench_fem(quick: bool) -> dict[str, float]:
     """Median FE static solve time [ms] on the default mesh, 300 g payload, gravity on.
 
     warm: each pressure set of the sequence re-solved in place from the previous one (no rebuild; the sequence
-    visits 50 sets (24 with `quick`) around a loop, as a 50-point trajectory would);
+    visits 50 sets (24 with `quick`) around a loop, as a 50-point trajectory would), with its median Newton
+    iterations and how many of its solves fell back to the cold path;
     cold: the same sets solved from the stress-free reference with the cold load stepping.
     """
     spec = default_arm()
@@ -35,8 +36,9 @@ def bench_fem(quick: bool) -> dict[str, float]:
     model = ArmFEModel(spec, FESettings())
     model.solve(p[-1], 0.3)  # start on the loop
     cpu0 = time.process_time()
-    warm = [s.time_s for s in model.solve_sequence(p, np.full(points, 0.3))]  # type: ignore[union-attr]
+    sequence = model.solve_sequence(p, np.full(points, 0.3))
     cpu_warm = (time.process_time() - cpu0) / points
+    warm = [s.time_s for s in sequence]  # type: ignore[union-attr]
     cold = []
     for k in range(0, points, 4 if quick else 5):
         model.reset()
@@ -47,4 +49,6 @@ def bench_fem(quick: bool) -> dict[str, float]:
         "fem_solve_ms_warm": float(np.median(warm)) * 1e3,
         "fem_solve_ms_cold": float(np.median(cold)) * 1e3,
         "fem_solve_cpu_ms_warm_mean": cpu_warm * 1e3,
+        "fem_newton_iterations_warm_median": float(np.median([s.iterations for s in sequence])),  # type: ignore[union-attr]
+        "fem_warm_fallbacks_to_cold": float(sum(not s.warm for s in sequence)),  # type: ignore[union-attr]
     }
