@@ -183,26 +183,18 @@ def euler_parameters_batch(rotations: np.ndarray) -> np.ndarray:
     """Vectorised `euler_parameters`: rotation matrices (K, 3, 3) -> unit quaternions (K, 4), e0 >= 0."""
     r = np.asarray(rotations, dtype=float)
     tr = np.trace(r, axis1=1, axis2=2)
-    d = np.stack([tr, r[:, 0, 0], r[:, 1, 1], r[:, 2, 2]], axis=1)
-    k = np.argmax(d, axis=1)
-    q = np.empty((len(r), 4))
-    w = np.stack([r[:, 2, 1] - r[:, 1, 2], r[:, 0, 2] - r[:, 2, 0], r[:, 1, 0] - r[:, 0, 1]], axis=1)
-    s01, s02, s12 = r[:, 0, 1] + r[:, 1, 0], r[:, 0, 2] + r[:, 2, 0], r[:, 1, 2] + r[:, 2, 1]
-    # Shepperd: pivot on the largest of the four squared components, for accuracy at every angle
-    for j in range(4):
-        m = k == j
-        if not m.any():
-            continue
-        big = 0.5 * np.sqrt(np.maximum(1.0 + (tr[m] if j == 0 else 2.0 * d[m, j] - tr[m]), 0.0))
-        f = 0.25 / big
-        if j == 0:
-            q[m] = np.stack([big, w[m, 0] * f, w[m, 1] * f, w[m, 2] * f], axis=1)
-        elif j == 1:
-            q[m] = np.stack([w[m, 0] * f, big, s01[m] * f, s02[m] * f], axis=1)
-        elif j == 2:
-            q[m] = np.stack([w[m, 1] * f, s01[m] * f, big, s12[m] * f], axis=1)
-        else:
-            q[m] = np.stack([w[m, 2] * f, s02[m] * f, s12[m] * f, big], axis=1)
+    # m = 4 e e^T from the matrix entries; Shepperd: take the row of the largest diagonal entry, for accuracy at
+    # every angle (that row is 4 e_k e, so normalising it gives e up to the sign of e_k)
+    m = np.empty((len(r), 4, 4))
+    m[:, 0, 0] = 1.0 + tr
+    for i in range(3):
+        m[:, i + 1, i + 1] = 1.0 + 2.0 * r[:, i, i] - tr
+    for i, j, k in ((0, 2, 1), (1, 0, 2), (2, 1, 0)):  # e0 e_(i+1) from the skew part
+        m[:, 0, i + 1] = m[:, i + 1, 0] = r[:, j, k] - r[:, k, j]
+    for i, j in ((0, 1), (0, 2), (1, 2)):  # e_(i+1) e_(j+1) from the symmetric part
+        m[:, i + 1, j + 1] = m[:, j + 1, i + 1] = r[:, i, j] + r[:, j, i]
+    pivot = np.argmax(np.diagonal(m, axis1=1, axis2=2), axis=1)
+    q = m[np.arange(len(r)), pivot]
     q /= np.linalg.norm(q, axis=1, keepdims=True)
     q[q[:, 0] < 0] *= -1.0
     return q
@@ -322,15 +314,18 @@ def _integrate_strains(
     reference with the given element strains (N, 6), node 0 at the base pose (position (3,) [m], frame (3, 3))."""
     r0, t0 = _relative_transforms(ref_positions, ref_rotations)
     d = strains * lengths[:, None]
-    r_rel = r0 @ _rotvec_exp(d[:, 3:])
-    t_rel = t0 + np.einsum("kij,kj->ki", r0, d[:, :3])
-    positions = np.empty_like(ref_positions)
-    rotations = np.empty_like(ref_rotations)
-    positions[0], rotations[0] = base_position, base_rotation
-    for k in range(len(lengths)):  # a chain: each node frame follows from the one before
-        positions[k + 1] = positions[k] + rotations[k] @ t_rel[k]
-        rotations[k + 1] = rotations[k] @ r_rel[k]
-    return positions, rotations
+    # homogeneous transforms: the base, then each element's relative transform G0 exp(d)
+    h = np.zeros((len(lengths) + 1, 4, 4))
+    h[:, 3, 3] = 1.0
+    h[0, :3, :3], h[0, :3, 3] = base_rotation, base_position
+    h[1:, :3, :3] = r0 @ _rotvec_exp(d[:, 3:])
+    h[1:, :3, 3] = t0 + np.einsum("kij,kj->ki", r0, d[:, :3])
+    # node frames H_k = H_0 G_0 ... G_(k-1): an inclusive prefix product (Hillis-Steele, log2(N) batched steps)
+    shift = 1
+    while shift < len(h):
+        h[shift:] = h[:-shift] @ h[shift:]
+        shift *= 2
+    return h[:, :3, 3].copy(), h[:, :3, :3].copy()
 
 
 def _extrapolation_weights(points: Sequence[np.ndarray], new: np.ndarray) -> np.ndarray:
@@ -450,6 +445,7 @@ class BeamChain:
         self._nodes: list = []
         self._elements: list = []
         self._loads: list = []  # (load index, kind "force"/"torque")
+        self._has_moments = False  # moments on Euler-parameter nodes depend on the configuration, forces do not
         self._masses: list[tuple[int, float]] = []
         self._assembled = False
         self._last_good_ode2: np.ndarray | None = None
@@ -613,6 +609,7 @@ class BeamChain:
             ei.LoadTorqueVector(markerNumber=marker, loadVector=[float(m) for m in moment], bodyFixed=local)
         )
         self._loads.append(load)
+        self._has_moments = True
         return len(self._loads) - 1
 
     def set_load(self, handle: int, vector: Sequence[float]) -> None:
@@ -684,6 +681,9 @@ class BeamChain:
         ss.staticSolver.numberOfLoadSteps = int(load_steps)
         ss.staticSolver.adaptiveStep = bool(adaptive)
         ss.staticSolver.minimumStepSize = 1e-3  # at most ~1000 sub-steps: fail instead of crawling forever
+        # Exudyn differentiates the loads numerically by default; gravity and world-frame forces do not depend on
+        # the configuration (measured on the arm: an identical Jacobian), so that costs ~0.05 ms per Jacobian for 0
+        ss.staticSolver.computeLoadsJacobian = 1 if self._has_moments else 0
         return ss
 
     def node_state(self) -> tuple[np.ndarray, np.ndarray]:

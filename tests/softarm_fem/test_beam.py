@@ -18,6 +18,7 @@ from softarm_fem.beam import (
     _rotvec_exp,
     arc_lengths,
     euler_parameters,
+    euler_parameters_batch,
     rotation_from_euler_parameters,
 )
 
@@ -46,6 +47,18 @@ def test_euler_parameters_round_trip():
         q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
         q *= np.sign(np.linalg.det(q))
         assert np.allclose(rotation_from_euler_parameters(euler_parameters(q)), q, atol=1e-12)
+
+
+def test_euler_parameters_batch_equals_the_single_version():
+    rng = np.random.default_rng(2)
+    v = rng.normal(size=(200, 3))
+    v *= rng.uniform(0.0, math.pi, (200, 1)) / np.linalg.norm(v, axis=1, keepdims=True)
+    v[:5] *= (math.pi - 1e-9) / np.linalg.norm(v[:5], axis=1, keepdims=True)  # near 180 deg: e0 ~ 0
+    r = _rotvec_exp(v)
+    batch = euler_parameters_batch(r)
+    single = np.array([euler_parameters(x) for x in r])
+    assert np.max(np.abs(batch - single)) < 1e-12
+    assert np.max(np.abs(rotation_from_euler_parameters(batch) - r)) < 1e-12
 
 
 def test_arc_lengths_exact_for_circle():
