@@ -26,8 +26,9 @@ from __future__ import annotations
 
 import math
 import time
+from collections import OrderedDict
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -75,6 +76,9 @@ class FESettings:
     continuation_steps: int = 1  # [-] if the warm re-solve fails: walk there in this many warm steps (1: off;
     # measured on random 6-D sweeps: 6 steps save ~12 % over going cold, fewer steps save nothing)
     max_payload: float = 5.0  # [kg] inputs above this are refused (guards against grams passed as kg)
+    memo_size: int = 64  # [-] solutions of this many recent inputs are kept; an exact repeat returns the kept one
+    # instead of re-solving. A warm solve's answer depends on where it started (within the Newton tolerance, ~1e-11 m
+    # on the arm), so without it an environment reset to the same seed would see different bits; 0: off
 
     def validate(self) -> None:
         if self.formulation not in FORMULATIONS:
@@ -91,6 +95,8 @@ class FESettings:
             value = getattr(self, name)
             if not (isinstance(value, int | np.integer) and 1 <= value <= 1000):
                 raise ValueError(f"FESettings.{name} = {value} must be an integer in [1, 1000]")
+        if not (isinstance(self.memo_size, int | np.integer) and 0 <= self.memo_size <= 100_000):
+            raise ValueError(f"FESettings.memo_size = {self.memo_size} must be an integer in [0, 100000]")
         if not (isinstance(self.max_refinements, int | np.integer) and 0 <= self.max_refinements <= 10):
             raise ValueError(f"FESettings.max_refinements = {self.max_refinements} must be an integer in [0, 10]")
         if not (1e-14 <= self.relative_tolerance <= 1e-3):
@@ -126,6 +132,8 @@ class FESolution:
         residual: Newton residual reached [-].
         time_s: wall time of the solve [s].
         warm: whether the warm (one-step) re-solve was accepted.
+        cached: whether this is the kept solution of an exact repeat of a recent input (`FESettings.memo_size`):
+            no solve ran (iterations 0, time_s the look-up), the other fields are those of the original solve.
     """
 
     tip: np.ndarray
@@ -136,6 +144,7 @@ class FESolution:
     residual: float
     time_s: float
     warm: bool
+    cached: bool = False
 
 
 class ArmFEModel:
@@ -159,6 +168,7 @@ class ArmFEModel:
         self._active_rest = [section_properties(spec, j, "active") for j in range(len(spec.segments))]
         self._tau = 0.0
         self._last_input: tuple[np.ndarray, float] | None = None  # (pressures, payload) of the last solution
+        self._memo: OrderedDict[tuple[bytes, float], FESolution] = OrderedDict()  # recent inputs, oldest first
         self.chain = self._new_chain(pos, rot, self._sections(zero), tip_mass=0.0, damping_time=0.0)
 
     # -------------------------------------------------------------------------------------------- geometry
@@ -271,6 +281,10 @@ class ArmFEModel:
         (cheaper than a cold solve for a large jump); then the cold path with adaptive load stepping.
         """
         chain, s = self.chain, self.settings
+        kept = self._memo.get((p.tobytes(), m))
+        if kept is not None:
+            self._memo.move_to_end((p.tobytes(), m))
+            return _copy(kept, iterations=0, time_s=time.perf_counter() - t0, cached=True)
         iterations = 0
         if s.warm_start and chain.has_solution and self._last_input is not None:
             try:
@@ -316,7 +330,7 @@ class ArmFEModel:
         self, result: StaticResult, iterations: int, t0: float, p: np.ndarray, m: float, warm: bool | None = None
     ) -> FESolution:
         self._last_input = (p.copy(), float(m))
-        return FESolution(
+        solution = FESolution(
             tip=result.positions[-1].copy(),
             positions=result.positions,
             rotations=result.rotations @ _PCC_TO_BEAM.T,
@@ -326,6 +340,11 @@ class ArmFEModel:
             time_s=time.perf_counter() - t0,
             warm=result.warm if warm is None else warm,
         )
+        if self.settings.memo_size > 0:
+            self._memo[(p.tobytes(), float(m))] = _copy(solution)
+            if len(self._memo) > self.settings.memo_size:
+                self._memo.popitem(last=False)
+        return solution
 
     def solve_sequence(self, pressures: np.ndarray, payload: np.ndarray) -> list[FESolution | SolverNotConvergedError]:
         """Solve a batch in the given order (each warm-started from the one before), never raising for a sample.
@@ -352,9 +371,10 @@ class ArmFEModel:
         return out
 
     def reset(self) -> None:
-        """Forget the previous solution, so that the next solve is a cold one (for timing cold solves)."""
+        """Forget the previous solution and the kept ones, so that the next solve is a cold one (for timing)."""
         self.chain.forget_solution()
         self._last_input = None
+        self._memo.clear()
 
     # -------------------------------------------------------------------------------------------- dynamics
     def damping_time(self) -> float:
@@ -429,6 +449,12 @@ class ArmFEModel:
         chain = self._new_chain(pos, rot, self._sections(p), tip_mass=tip_mass, damping_time=0.0)
         chain.solve_static()
         return chain.eigenfrequencies(count)
+
+
+def _copy(solution: FESolution, **changes) -> FESolution:
+    """A copy of a solution with its own arrays (the kept solutions must not change with the caller's)."""
+    arrays = {k: getattr(solution, k).copy() for k in ("tip", "positions", "rotations")}
+    return replace(solution, **{**arrays, **changes})
 
 
 def _beam_section(

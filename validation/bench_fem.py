@@ -34,7 +34,9 @@ def bench_fem(quick: bool) -> dict[str, float]:
     points = 24 if quick else 50
     p = trajectory_pressures(points, spec)
     model = ArmFEModel(spec, FESettings())
-    model.solve(p[-1], 0.3)  # start on the loop
+    # start on the loop half a step before its first set (the last set itself would come back from the model's
+    # memo of recent inputs instead of being solved)
+    model.solve(trajectory_pressures(2 * points, spec)[-1], 0.3)
     cpu0 = time.process_time()
     sequence = model.solve_sequence(p, np.full(points, 0.3))
     cpu_warm = (time.process_time() - cpu0) / points
@@ -51,4 +53,5 @@ def bench_fem(quick: bool) -> dict[str, float]:
         "fem_solve_cpu_ms_warm_mean": cpu_warm * 1e3,
         "fem_newton_iterations_warm_median": float(np.median([s.iterations for s in sequence])),  # type: ignore[union-attr]
         "fem_warm_fallbacks_to_cold": float(sum(not s.warm for s in sequence)),  # type: ignore[union-attr]
+        "fem_memo_hits_warm": float(sum(s.cached for s in sequence)),  # type: ignore[union-attr]  # 0: all solved
     }

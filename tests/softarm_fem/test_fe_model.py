@@ -80,6 +80,25 @@ def test_fast_warm_path_gives_the_numerical_answer_on_a_loop():
         assert np.linalg.norm(x.tip - y.tip) < 1e-8  # type: ignore[union-attr]
 
 
+def test_an_exact_repeat_returns_the_kept_solution():
+    m = ArmFEModel(SPEC)
+    first = m.solve(POSE, 0.3)
+    first.tip[:] = 0.0  # the caller's arrays are its own
+    m.solve(OUT_OF_PLANE, 0.2)  # moves the warm-start state elsewhere
+    again = m.solve(POSE, 0.3)
+    assert again.cached and again.iterations == 0
+    fresh = ArmFEModel(SPEC).solve(POSE, 0.3)
+    assert np.array_equal(again.tip, fresh.tip)  # bit for bit: the kept solution is the original (cold) one
+    off = ArmFEModel(SPEC, FESettings(memo_size=1))
+    off.solve(POSE, 0.3)
+    off.solve(OUT_OF_PLANE, 0.2)  # evicts POSE
+    resolved = off.solve(POSE, 0.3)
+    assert not resolved.cached and resolved.warm and resolved.iterations > 0
+    assert np.linalg.norm(resolved.tip - fresh.tip) < 1e-7  # within the Newton tolerance, not bit for bit
+    m.reset()
+    assert not m.solve(POSE, 0.3).cached  # reset forgets the kept solutions (cold timing)
+
+
 def test_backbone_output(model):
     s = model.solve(OUT_OF_PLANE, 0.1)
     assert s.positions.shape[0] == s.rotations.shape[0] == s.part.shape[0]
@@ -124,6 +143,8 @@ def test_settings_are_validated():
         ArmFEModel(SPEC, FESettings(formulation="shell"))
     with pytest.raises(ValueError, match="elements_per_segment"):
         ArmFEModel(SPEC, FESettings(elements_per_segment=0))
+    with pytest.raises(ValueError, match="memo_size"):
+        ArmFEModel(SPEC, FESettings(memo_size=-1))
 
 
 def test_connector_is_rigid_and_its_mass_counts():
