@@ -39,7 +39,9 @@ def stretch_from_load(q: Array) -> Array:
         with torch.no_grad():
             lam = _newton(q.detach(), torch.ones_like(q))
         # one differentiable Newton step at the converged root: value unchanged, d lambda/dq = 1/f'(lambda) exact
-        return lam - (lam - lam**-3 - q) / (1.0 + 3.0 * lam**-4)
+        inv = 1.0 / lam
+        inv3 = inv * inv * inv
+        return lam - (lam - inv3 - q) / (1.0 + 3.0 * inv3 * inv)
     return _newton(np.asarray(q, dtype=float), np.ones_like(q, dtype=float))
 
 
@@ -48,8 +50,9 @@ def _newton(q: Array, lam: Array) -> Array:
     # below the root and the iterates then rise monotonically to it; lambda = 1 + q is a close start (f(1+q) >= q)
     lam = lam + q.clip(min=0) if isinstance(q, torch.Tensor) else lam + np.clip(q, 0, None)
     for _ in range(NEWTON_ITERATIONS):
-        inv3 = (1.0 / lam) ** 3
-        lam = lam - (lam - inv3 - q) / (1.0 + 3.0 * inv3 / lam)
+        inv = 1.0 / lam
+        inv3 = inv * inv * inv  # products, not pow: the cheaper kernel in torch
+        lam = lam - (lam - inv3 - q) / (1.0 + 3.0 * inv3 * inv)
     return lam
 
 
@@ -73,7 +76,8 @@ def chamber_lengths_and_slopes(pressures: Array, spec: ArmSpec) -> tuple[Array, 
     ratio = asarray_like(load_ratio(spec), pressures)
     rest = asarray_like([s.active_length for s in spec.segments for _ in range(CHAMBERS_PER_SEGMENT)], pressures)
     lam = stretch_from_load(pressures * ratio)
-    return lam * rest, rest * ratio / (1.0 + 3.0 * lam**-4)
+    inv2 = 1.0 / (lam * lam)
+    return lam * rest, rest * ratio / (1.0 + 3.0 * inv2 * inv2)
 
 
 def pressures_from_stretches(stretches: Array, spec: ArmSpec) -> Array:

@@ -218,21 +218,35 @@ def backbone_from_lengths(
     )
 
 
-def tip_pose(pressures: Array, spec: ArmSpec) -> tuple[Array, Array]:
-    """Tip position (B, 3) [m] and tip frame (B, 3, 3) in the world frame, for gauge pressures (B, 6) [Pa]."""
-    lengths = chamber_lengths(pressures, spec)
+def _walk(lengths: Array, spec: ArmSpec) -> tuple[Array, Array | None, list[tuple[Array | None, tuple, Array, Array]]]:
+    """Walk the chain from the base in the arm's local frame.
+
+    Returns the tip position (B, 3) [m], the tip frame (B, 3, 3) (None while it is still the identity: the straight
+    pieces before the first arc do not turn it, and skipping those products saves batched 3x3 matmuls, the costliest
+    kernels here), and per arc (frame at its start or None, its (s, a, c), its end pose (d_pos, d_rot)).
+    """
     pos = B.zeros_like(lengths[..., :3])
-    rot = B.eye_like(3, pos.shape[:-1], pos)
+    rot = None
+    arcs = []
     for _name, rest_len, sac in _pieces(lengths, spec):
         if sac is None:  # straight piece along the current axis
-            pos = pos + rest_len * rot[..., :, 2]
+            pos = pos + rest_len * (B.asarray_like([0.0, 0.0, 1.0], pos) if rot is None else rot[..., :, 2])
         else:
             d_pos, d_rot = arc_pose(*sac)
-            pos = pos + (rot @ d_pos[..., None])[..., 0]
-            rot = rot @ d_rot
+            arcs.append((rot, sac, d_pos, d_rot))
+            pos = pos + (d_pos if rot is None else (rot @ d_pos[..., None])[..., 0])
+            rot = d_rot if rot is None else rot @ d_rot
+    return pos, rot, arcs
+
+
+def tip_pose(pressures: Array, spec: ArmSpec) -> tuple[Array, Array]:
+    """Tip position (B, 3) [m] and tip frame (B, 3, 3) in the world frame, for gauge pressures (B, 6) [Pa]."""
+    pos, rot, _ = _walk(chamber_lengths(pressures, spec), spec)
     rot0 = B.asarray_like(spec.mounting.rotation, pos)
     base = B.asarray_like(spec.mounting.base_position, pos)
-    return base + pos @ rot0.T, rot0 @ rot
+    if rot is None:  # no active arc at all
+        rot = B.eye_like(3, pos.shape[:-1], pos)
+    return base + pos @ rot0.T, B.namespace(pos).einsum("ij,...jk->...ik", rot0, rot)
 
 
 def tip_position(pressures: Array, spec: ArmSpec) -> Array:
@@ -249,23 +263,12 @@ def tip_position_and_jacobian(pressures: Array, spec: ArmSpec) -> tuple[Array, A
     (`arc_point_jacobian`). About 3x cheaper than three reverse-mode passes, and exact (no autograd graph).
     """
     lengths, slopes = chamber_lengths_and_slopes(pressures, spec)
-    pieces = _pieces(lengths, spec)
-    pos = B.zeros_like(lengths[..., :3])
-    rot = B.eye_like(3, pos.shape[:-1], pos)
-    arcs = []  # (frame at the start of the arc, its (s, a, c), its end pose)
-    for _name, rest_len, sac in pieces:
-        if sac is None:
-            pos = pos + rest_len * rot[..., :, 2]
-        else:
-            d_pos, d_rot = arc_pose(*sac)
-            arcs.append((rot, sac, d_pos, d_rot))
-            pos = pos + (rot @ d_pos[..., None])[..., 0]
-            rot = rot @ d_rot
+    pos, _, arcs = _walk(lengths, spec)
     # the tip seen from the end of each arc, accumulated from the tip backwards
     r = B.zeros_like(pos)
     after: list[Array] = []
     k = len(arcs)
-    for _name, rest_len, sac in reversed(pieces):
+    for _name, rest_len, sac in reversed(_pieces(lengths, spec)):
         if sac is None:
             r = r + B.asarray_like([0.0, 0.0, rest_len], r)
         else:
@@ -274,11 +277,14 @@ def tip_position_and_jacobian(pressures: Array, spec: ArmSpec) -> tuple[Array, A
             _, _, d_pos, d_rot = arcs[k]
             r = d_pos + (d_rot @ r[..., None])[..., 0]
     after.reverse()
-    rot0 = B.asarray_like(spec.mounting.rotation, pos)
+    xp = B.namespace(pos)
     blocks = []
     for j, ((frame, sac, _, _), r_j) in enumerate(zip(arcs, after, strict=True)):
         minv = B.asarray_like(np.linalg.inv(length_matrix(spec, j)), pos)
-        d_tip = rot0 @ frame @ arc_point_jacobian(*sac, r_j) @ minv  # d tip / d l_j (B, 3, 3)
+        d_tip = arc_point_jacobian(*sac, r_j) @ minv  # d tip / d l_j (B, 3, 3) in the frame at the arc's start
+        if frame is not None:
+            d_tip = frame @ d_tip
         blocks.append(d_tip * slopes[..., None, CHAMBERS_PER_SEGMENT * j : CHAMBERS_PER_SEGMENT * (j + 1)])
+    rot0 = B.asarray_like(spec.mounting.rotation, pos)
     base = B.asarray_like(spec.mounting.base_position, pos)
-    return base + pos @ rot0.T, B.namespace(pos).concatenate(blocks, -1)
+    return base + pos @ rot0.T, xp.einsum("ij,...jk->...ik", rot0, xp.concatenate(blocks, -1))
