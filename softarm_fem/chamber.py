@@ -66,15 +66,19 @@ def chamber_lengths(pressures: Array, spec: ArmSpec) -> Array:
 
     Numpy in, numpy out; torch in, torch out (same dtype and device, differentiable).
     """
-    rest = asarray_like([s.active_length for s in spec.segments for _ in range(CHAMBERS_PER_SEGMENT)], pressures)
-    return chamber_stretches(pressures, spec) * rest
+    return chamber_stretches(pressures, spec) * _rest_lengths(spec, pressures)
+
+
+def _rest_lengths(spec: ArmSpec, like: Array) -> Array:
+    """Unpressurised chamber lengths L_0 [m], shape (6,), on the backend of `like`."""
+    return asarray_like([s.active_length for s in spec.segments for _ in range(CHAMBERS_PER_SEGMENT)], like)
 
 
 def chamber_lengths_and_slopes(pressures: Array, spec: ArmSpec) -> tuple[Array, Array]:
     """Chamber lengths (B, 6) [m] and their slopes d l_i / d p_i (B, 6) [m/Pa] (the law is per chamber, so the
     Jacobian is diagonal): from lambda - lambda^-3 = c p, d lambda / d p = c / (1 + 3 lambda^-4)."""
     ratio = asarray_like(load_ratio(spec), pressures)
-    rest = asarray_like([s.active_length for s in spec.segments for _ in range(CHAMBERS_PER_SEGMENT)], pressures)
+    rest = _rest_lengths(spec, pressures)
     lam = stretch_from_load(pressures * ratio)
     inv2 = 1.0 / (lam * lam)
     return lam * rest, rest * ratio / (1.0 + 3.0 * inv2 * inv2)

@@ -218,17 +218,19 @@ def backbone_from_lengths(
     )
 
 
-def _walk(lengths: Array, spec: ArmSpec) -> tuple[Array, Array | None, list[tuple[Array | None, tuple, Array, Array]]]:
+def _walk(lengths: Array, spec: ArmSpec) -> tuple[Array, Array | None, list, list]:
     """Walk the chain from the base in the arm's local frame.
 
     Returns the tip position (B, 3) [m], the tip frame (B, 3, 3) (None while it is still the identity: the straight
     pieces before the first arc do not turn it, and skipping those products saves batched 3x3 matmuls, the costliest
-    kernels here), and per arc (frame at its start or None, its (s, a, c), its end pose (d_pos, d_rot)).
+    kernels here), per arc (frame at its start or None, its (s, a, c), its end pose (d_pos, d_rot)), and the
+    pieces (`_pieces`).
     """
+    pieces = _pieces(lengths, spec)
     pos = B.zeros_like(lengths[..., :3])
     rot = None
     arcs = []
-    for _name, rest_len, sac in _pieces(lengths, spec):
+    for _name, rest_len, sac in pieces:
         if sac is None:  # straight piece along the current axis
             pos = pos + rest_len * (B.asarray_like([0.0, 0.0, 1.0], pos) if rot is None else rot[..., :, 2])
         else:
@@ -236,12 +238,12 @@ def _walk(lengths: Array, spec: ArmSpec) -> tuple[Array, Array | None, list[tupl
             arcs.append((rot, sac, d_pos, d_rot))
             pos = pos + (d_pos if rot is None else (rot @ d_pos[..., None])[..., 0])
             rot = d_rot if rot is None else rot @ d_rot
-    return pos, rot, arcs
+    return pos, rot, arcs, pieces
 
 
 def tip_pose(pressures: Array, spec: ArmSpec) -> tuple[Array, Array]:
     """Tip position (B, 3) [m] and tip frame (B, 3, 3) in the world frame, for gauge pressures (B, 6) [Pa]."""
-    pos, rot, _ = _walk(chamber_lengths(pressures, spec), spec)
+    pos, rot, _, _ = _walk(chamber_lengths(pressures, spec), spec)
     rot0 = B.asarray_like(spec.mounting.rotation, pos)
     base = B.asarray_like(spec.mounting.base_position, pos)
     if rot is None:  # no active arc at all
@@ -263,12 +265,12 @@ def tip_position_and_jacobian(pressures: Array, spec: ArmSpec) -> tuple[Array, A
     (`arc_point_jacobian`). About 3x cheaper than three reverse-mode passes, and exact (no autograd graph).
     """
     lengths, slopes = chamber_lengths_and_slopes(pressures, spec)
-    pos, _, arcs = _walk(lengths, spec)
+    pos, _, arcs, pieces = _walk(lengths, spec)
     # the tip seen from the end of each arc, accumulated from the tip backwards
     r = B.zeros_like(pos)
     after: list[Array] = []
     k = len(arcs)
-    for _name, rest_len, sac in reversed(_pieces(lengths, spec)):
+    for _name, rest_len, sac in reversed(pieces):
         if sac is None:
             r = r + B.asarray_like([0.0, 0.0, rest_len], r)
         else:
