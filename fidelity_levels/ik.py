@@ -24,6 +24,7 @@ from __future__ import annotations
 import weakref
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 import torch
@@ -227,11 +228,7 @@ def solve_ik(
         first, skip = table.nearest(targets, 1)[0], 1
     else:
         first = uniform.pop(0)
-    if jacobian_fn is None:
-
-        def jacobian_fn(p: torch.Tensor, m: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-            return tip_jacobian(tip_fn, p, m)
-
+    jacobian_fn = jacobian_fn or partial(tip_jacobian, tip_fn)
     x, tip = _refine(jacobian_fn, first, targets, m, lo, span, settings)
     residual = (tip - targets).norm(dim=1)
     failed = torch.nonzero(residual >= settings.tolerance).flatten()
