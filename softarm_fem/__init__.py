@@ -1,4 +1,5 @@
-"""The arm: its description, chamber mechanics, PCC geometry and the Exudyn FE model.
+"""The arm: its description, chamber mechanics, PCC geometry, the Exudyn FE model, and the arm in time (valve and
+tube dynamics, creep of the chamber law, the tip sensor).
 
 The names below are imported on first use (PEP 562), so that `softarm_fem.spec` and the other light modules load
 without Exudyn or torch.
@@ -10,10 +11,13 @@ import importlib
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
+    from .actuation import Actuation, actuation_step_response
     from .beam import BeamChain, BeamSection, SolverNotConvergedError
+    from .creep import Creep, chamber_stretch_history, creep_step_response
     from .fe_model import ArmFEModel, FESolution
     from .fe_settings import FESettings
     from .sections import SectionProperties, section_properties
+    from .sensing import TipSensor
     from .spec import (
         ArmSpec,
         ConnectorSpec,
@@ -25,17 +29,24 @@ if TYPE_CHECKING:
         load_arm,
         validate_payload,
     )
+    from .spec_time import ActuationSpec, ControlSpec, SensingSpec
 
 # public name -> the submodule that defines it
 _SUBMODULE = {
+    "Actuation": "actuation",
+    "actuation_step_response": "actuation",
     "BeamChain": "beam",
     "BeamSection": "beam",
     "SolverNotConvergedError": "beam",
+    "Creep": "creep",
+    "chamber_stretch_history": "creep",
+    "creep_step_response": "creep",
     "ArmFEModel": "fe_model",
     "FESettings": "fe_settings",
     "FESolution": "fe_model",
     "SectionProperties": "sections",
     "section_properties": "sections",
+    "TipSensor": "sensing",
     "ArmSpec": "spec",
     "ConnectorSpec": "spec",
     "MaterialSpec": "spec",
@@ -45,6 +56,9 @@ _SUBMODULE = {
     "default_arm": "spec",
     "load_arm": "spec",
     "validate_payload": "spec",
+    "ActuationSpec": "spec_time",
+    "ControlSpec": "spec_time",
+    "SensingSpec": "spec_time",
 }
 
 
@@ -62,19 +76,28 @@ def __dir__() -> list[str]:
 
 
 __all__ = [
+    "Actuation",
+    "ActuationSpec",
     "ArmFEModel",
     "ArmSpec",
     "BeamChain",
     "BeamSection",
     "ConnectorSpec",
+    "ControlSpec",
+    "Creep",
     "FESettings",
     "FESolution",
     "MaterialSpec",
     "MountingSpec",
     "SectionProperties",
     "SegmentSpec",
+    "SensingSpec",
     "SolverNotConvergedError",
+    "TipSensor",
+    "actuation_step_response",
     "arm_from_dict",
+    "chamber_stretch_history",
+    "creep_step_response",
     "default_arm",
     "load_arm",
     "section_properties",

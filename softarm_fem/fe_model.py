@@ -34,14 +34,16 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from .beam import BeamChain, BeamSection, DynamicResult, SolverNotConvergedError, StaticResult, arc_lengths
+from .beam.stepping import TimeStepper
 from .chamber import chamber_stretches
 from .fe_settings import FESettings
 from .kinematics import PARTS, backbone
 from .sections import SectionProperties, arm_mass, part_sections
 from .spec import CHAMBERS_PER_SEGMENT, ArmSpec, validate_payload
 
-MAX_DYNAMIC_STEP = 2.5e-3  # [s] largest implicit step of `step_response`: larger ones drift out of the bending
-# plane on the default arm (docs/benchmarks.md)
+MAX_DYNAMIC_STEP = 0.04  # [s] largest implicit step of `step_response`: the largest at which the implicit Newton
+# (analytic Jacobian once per step) was measured to converge on the default arm under a 150 kPa step with 300 g
+# (docs/benchmarks.md); accuracy at a given step is the time-step study's business, not this bound's
 
 # element frames: the GE beam's axis is its local x, the PCC frames' tangent is their local z; the cyclic
 # permutation (x, y, z)_beam = (z, x, y)_pcc is a proper rotation, so R_beam = R_pcc @ _PCC_TO_BEAM
@@ -347,8 +349,8 @@ class ArmFEModel:
             raise ValueError("dynamic runs use the GE beam (formulation 'ge_beam')")
         if not (0.0 < step_size <= MAX_DYNAMIC_STEP):
             raise ValueError(
-                f"step size {step_size * 1e3:g} ms is outside (0, {MAX_DYNAMIC_STEP * 1e3:g}] ms: larger steps let the "
-                "implicit integrator drift out of the bending plane on this arm (measured: mm at 5 ms)"
+                f"step size {step_size * 1e3:g} ms is outside (0, {MAX_DYNAMIC_STEP * 1e3:g}] ms: the implicit Newton "
+                "was not found to converge at larger steps on this arm"
             )
         if not schedule or schedule[0][0] != 0.0:
             raise ValueError("the pressure schedule must start at t = 0 s")
@@ -363,17 +365,19 @@ class ArmFEModel:
         tip_mass = (m + self.spec.tip_mass) if self.settings.payload else 0.0
         chain = self._new_chain(pos, rot, self._sections(p0, tau), tip_mass=tip_mass)
         chain.solve_static()
-        all_t, all_x = [], []
+        stepper = TimeStepper(chain, step_size)
+        all_t, all_x = [0.0], [chain.node_position(-1)]
         for k, (p, _) in enumerate(checked):
             if k > 0:
                 pos, rot, _ = self._reference(p)
-                chain.set_reference(pos, rot, keep_configuration=True)
+                stepper.set_reference(pos, rot)
                 chain.set_sections(self._sections(p, tau))
-            res = chain.run_dynamic(times[k + 1] - times[k], step_size, record_nodes=(-1,))
-            start = 0 if k == 0 else 1
-            all_t.append(res.time[start:] + times[k])
-            all_x.append(res.positions[start:])
-        return DynamicResult(time=np.concatenate(all_t), positions=np.concatenate(all_x))
+            n = max(int(round((times[k + 1] - times[k]) / step_size)), 1)
+            for j in range(1, n + 1):
+                stepper.advance(times[k] + (times[k + 1] - times[k]) * j / n - stepper.time)
+                all_t.append(stepper.time)
+                all_x.append(chain.node_position(-1))
+        return DynamicResult(time=np.asarray(all_t), positions=np.asarray(all_x)[:, None, :])
 
     def eigenfrequencies(self, pressures: np.ndarray, payload: float = 0.0, count: int = 3) -> np.ndarray:
         """Eigenfrequencies [Hz] of the arm linearised about its static equilibrium, shape (count,).

@@ -47,6 +47,7 @@ class Plausible:
 
 _MM, _CM = ("mm", 1e-3), ("cm", 1e-2)
 _KPA, _MPA = ("kPa", 1e3), ("MPa", 1e6)
+_MS = ("ms", 1e-3)
 PLAUSIBLE: dict[str, Plausible] = {
     "length": Plausible(1e-3, 2.0, "m", ("mm", 1e-3), (_MM, _CM)),
     "short_length": Plausible(0.0, 2.0, "m", ("mm", 1e-3), (_MM, _CM)),
@@ -62,9 +63,17 @@ PLAUSIBLE: dict[str, Plausible] = {
     "scale": Plausible(0.1, 10.0, "-", None, (("%", 0.01),)),
     "position": Plausible(-10.0, 10.0, "m", None, (_MM, _CM)),
     "gravity": Plausible(0.0, 20.0, "m/s^2", None, (("mm/s^2", 1e-3),)),
+    "prony_modulus": Plausible(0.0, 0.95, "-", None, (("%", 0.01),)),
+    "relaxation_time": Plausible(1e-3, 1e6, "s", None, (_MS,)),
+    "time_constant": Plausible(0.0, 5.0, "s", None, (_MS,)),
+    "delay": Plausible(0.0, 1.0, "s", None, (_MS,)),
+    "pressure_rate": Plausible(1e3, 1e9, "Pa/s", ("kPa/s", 1e3), (("kPa/s", 1e3), ("MPa/s", 1e6))),
+    "sensor_noise": Plausible(0.0, 0.05, "m", ("mm", 1e-3), (_MM,)),
+    "sample_rate": Plausible(1.0, 1e5, "Hz", None, (("kHz", 1e3),)),
+    "control_period": Plausible(1e-4, 10.0, "s", None, (_MS,)),
 }
 """Plausibility ranges of a soft arm's parameters (lengths 1 mm-2 m, pressures 1 kPa-2 MPa, masses <= 5 kg,
-|gravity| <= 20 m/s^2, ...), keyed by the kind of quantity."""
+|gravity| <= 20 m/s^2, delays <= 1 s, ...), keyed by the kind of quantity."""
 
 
 def with_unit(value: float, unit: str) -> str:

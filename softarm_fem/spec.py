@@ -1,6 +1,8 @@
 """The arm description: every geometric, material and actuation parameter of a two-module pneumatic arm.
 
-All fields are SI (m, Pa, kg, rad, m/s^2). A spec is validated on construction and has a stable content hash
+The static parameters live here; what the arm has in time (valve and tube dynamics, the tip sensor, the control
+period) in `softarm_fem.spec_time`, and the silicone's creep in `MaterialSpec`. All fields are SI
+(m, Pa, kg, rad, m/s^2, s, Hz). A spec is validated on construction and has a stable content hash
 (`ArmSpec.spec_hash`) that artifacts record so that a model trained or calibrated for another arm is refused.
 
 Validation checks each field's type (a number, not a string or a boolean; lists of the right length), its sign,
@@ -32,6 +34,7 @@ from softarm_fem.plausibility import (
     set_field,
     type_name,
 )
+from softarm_fem.spec_time import ActuationSpec, ControlSpec, SensingSpec, check_prony
 
 NUM_SEGMENTS = 2
 CHAMBERS_PER_SEGMENT = 3
@@ -100,11 +103,20 @@ class SegmentSpec:
 
 @dataclass(frozen=True)
 class MaterialSpec:
-    """Silicone of the modules (incompressible Neo-Hookean)."""
+    """Silicone of the modules (incompressible Neo-Hookean, quasi-linear viscoelastic).
 
-    shear_modulus: float = 100e3  # [Pa] mu; Ecoflex/Dragon-Skin-class silicone (docs/modelling.md, the default arm)
+    `shear_modulus` is the relaxed (long-term) modulus mu, so the static FE model is the fully relaxed arm. The
+    relaxation G(t) / G_0 = 1 - sum_i g_i (1 - exp(-t / tau_i)) is a Prony series (`prony_moduli` g_i relative to
+    the instantaneous modulus G_0 = mu / (1 - sum g), `prony_times` tau_i; both empty: elastic); it gives the slow
+    creep of the chamber law (softarm_fem.creep, tau >= ~1 s). `damping_ratio` is separate: Kelvin-Voigt damping on
+    the bending rates, the fast dissipation at the bending modes (~1 Hz) in dynamic FE runs.
+    """
+
+    shear_modulus: float = 100e3  # [Pa] mu, relaxed; Ecoflex/Dragon-Skin-class silicone (docs/modelling.md)
     density: float = 1070.0  # [kg/m^3] cured silicone rubber
     damping_ratio: float = 0.05  # [-] modal damping of the first bending mode, for dynamic runs only
+    prony_moduli: tuple[float, ...] = (0.06, 0.04)  # [-] g_i, relative to G_0; each in [0, 1), sum < 1
+    prony_times: tuple[float, ...] = (1.0, 20.0)  # [s] tau_i, one per g_i
 
     def __post_init__(self) -> None:
         self.validate()
@@ -116,6 +128,14 @@ class MaterialSpec:
         )
         set_field(self, "density", check_plausible(owner, "density", self.density, "density", positive=True))
         set_field(self, "damping_ratio", check_plausible(owner, "damping_ratio", self.damping_ratio, "damping_ratio"))
+        moduli, times = check_prony(owner, self.prony_moduli, self.prony_times)
+        set_field(self, "prony_moduli", moduli)
+        set_field(self, "prony_times", times)
+
+    @property
+    def relaxing_fraction(self) -> float:
+        """G = sum g_i [-]: the share of the instantaneous modulus that relaxes (G_0 = mu / (1 - G))."""
+        return float(sum(self.prony_moduli))
 
 
 @dataclass(frozen=True)
@@ -199,6 +219,9 @@ class ArmSpec:
     material: MaterialSpec = field(default_factory=MaterialSpec)
     connector: ConnectorSpec = field(default_factory=ConnectorSpec)
     mounting: MountingSpec = field(default_factory=MountingSpec)
+    actuation: ActuationSpec = field(default_factory=ActuationSpec)
+    sensing: SensingSpec = field(default_factory=SensingSpec)
+    control: ControlSpec = field(default_factory=ControlSpec)
     pressure_min: tuple[float, ...] = (0.0,) * NUM_CHAMBERS  # [Pa] gauge; chambers cannot be evacuated usefully
     pressure_max: tuple[float, ...] = (200e3,) * NUM_CHAMBERS  # [Pa] gauge; fibre-reinforced chamber burst margin
     area_scale: tuple[float, ...] = (1.0,) * NUM_CHAMBERS  # [-] per-chamber chamber-area deviation (manufacturing)
@@ -315,15 +338,23 @@ def default_arm() -> ArmSpec:
     return ArmSpec()
 
 
-_SECTION_TYPES: dict[str, type] = {"material": MaterialSpec, "connector": ConnectorSpec, "mounting": MountingSpec}
+_SECTION_TYPES: dict[str, type] = {
+    "material": MaterialSpec,
+    "connector": ConnectorSpec,
+    "mounting": MountingSpec,
+    "actuation": ActuationSpec,
+    "sensing": SensingSpec,
+    "control": ControlSpec,
+}
 
 
 def arm_from_dict(data: dict[str, Any]) -> ArmSpec:
     """Build a spec from a nested dict (as read from TOML); unknown keys are an error, missing ones take defaults.
 
-    Layout: top-level scalars/lists of `ArmSpec`, tables `[material]`, `[connector]`, `[mounting]`, and either one
-    `[segment]` table applied to both modules or an array of two `[[segments]]` tables. A per-chamber list
-    (`pressure_max`, ...) may be given as one number, which then applies to all six chambers.
+    Layout: top-level scalars/lists of `ArmSpec`, tables `[material]`, `[connector]`, `[mounting]`, `[actuation]`,
+    `[sensing]`, `[control]`, and either one `[segment]` table applied to both modules or an array of two
+    `[[segments]]` tables. A per-chamber list (`pressure_max`, ...) may be given as one number, which then applies
+    to all six chambers.
     """
     data = dict(data)
     kwargs: dict[str, Any] = {}

@@ -272,6 +272,14 @@ class BeamChain:
             rot = np.einsum("kij,kjl->kil", minimal_rotation(ref_t, tangent), self._ref_rot)
         return pos, rot
 
+    def node_position(self, node: int) -> np.ndarray:
+        """Current position (3,) [m] of one node (cheaper than `node_state` for a tip read in a time loop)."""
+        self._assemble()
+        k = self._check_node(node)
+        q = self.mbs.systemData.GetODE2Coordinates(configuration=exu.ConfigurationType.Current)
+        i = int(self._coord_index[k])
+        return self._ref_coords[k, :3] + np.asarray(q[i : i + 3])
+
     # ------------------------------------------------------------------------------ moving reference, warm start
     def set_reference(
         self,
@@ -279,6 +287,7 @@ class BeamChain:
         rotations: np.ndarray,
         lengths: np.ndarray | None = None,
         keep_configuration: bool = False,
+        states: tuple[exu.ConfigurationType, ...] = (exu.ConfigurationType.Current, exu.ConfigurationType.Initial),
     ) -> None:
         """Move the stress-free reference curve in place (no rebuild, no re-assembly).
 
@@ -290,6 +299,8 @@ class BeamChain:
                 (`StaticSolverSettings.warm_predictor`), or keep the displacement relative to the reference if it
                 has too few solves to extrapolate; if True (dynamics), adjust the displacement so that the physical
                 configuration stays where it is (the rod then moves towards its new stress-free shape).
+            states: with `keep_configuration`, the Exudyn states whose coordinates are adjusted (a running time
+                integration also needs its start-of-step state, `stepping.TimeStepper`).
         """
         positions = np.asarray(positions, dtype=float)
         rotations = np.asarray(rotations, dtype=float)
@@ -317,7 +328,7 @@ class BeamChain:
             self.mbs.SetObjectParameter(e, "length", length)
         if keep_configuration:
             self._history.clear()
-            for cfg in (exu.ConfigurationType.Current, exu.ConfigurationType.Initial):
+            for cfg in states:
                 q = np.array(self.mbs.systemData.GetODE2Coordinates(configuration=cfg))
                 q[self._node_index(new.shape[1])] += old - new
                 self.mbs.systemData.SetODE2Coordinates(q.tolist(), configuration=cfg)

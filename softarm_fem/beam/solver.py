@@ -16,7 +16,7 @@ from .config import Formulation, StaticSolverSettings
 from .results import DynamicResult, SolverNotConvergedError
 
 # the failures of one Exudyn solve: a singular Jacobian, a diverged Newton
-_SOLVER_FAILURES = (exu.SolverError, exu.ExudynError, RuntimeError, ValueError)
+SOLVER_FAILURES = (exu.SolverError, exu.ExudynError, RuntimeError, ValueError)
 
 
 class StaticAttempt(NamedTuple):
@@ -113,7 +113,7 @@ def run_attempt(
     try:
         # exudyn's stub declares the solver methods without `self`: the call reads as one argument too many
         ok = bool(solver.SolveSystem(mbs, ss))  # type: ignore[call-arg, misc]
-    except _SOLVER_FAILURES:
+    except SOLVER_FAILURES:
         ok = False
     iterations = int(solver.it.newtonStepsCount)
     residual = float(solver.conv.residual)
@@ -164,6 +164,12 @@ def dynamic_settings(ss: exu.SimulationSettings, duration: float, step_size: flo
     ss.timeIntegration.newton.relativeTolerance = max(newton.relativeTolerance, 1e-8)
     ss.timeIntegration.newton.absoluteTolerance = newton.absoluteTolerance
     ss.timeIntegration.newton.numericalDifferentiation.forODE2 = newton.numericalDifferentiation.forODE2
+    # Exudyn's default modified Newton keeps the Jacobian across steps and diverges on the arm above 2.5 ms steps;
+    # one Jacobian per step converges like the full Newton (measured up to 40 ms) at half its cost
+    ss.timeIntegration.newton.useModifiedNewton = True
+    ss.timeIntegration.newton.modifiedNewtonJacUpdatePerStep = True
+    # loads Jacobian only where the static solve needs one (moments on Euler-parameter nodes); dead loads have none
+    ss.timeIntegration.computeLoadsJacobian = int(bool(ss.staticSolver.computeLoadsJacobian))
     ss.timeIntegration.generalizedAlpha.spectralRadius = spectral_radius
     ss.timeIntegration.generalizedAlpha.computeInitialAccelerations = True
     ss.timeIntegration.adaptiveStep = True
@@ -192,7 +198,7 @@ def integrate_implicit(
     try:
         # exudyn's stub declares the solver methods without `self`: the call reads as one argument too many
         ok = bool(solver.SolveSystem(mbs, ss))  # type: ignore[call-arg, misc]
-    except _SOLVER_FAILURES:
+    except SOLVER_FAILURES:
         ok = False
     finally:
         # 0 erases the user function (Exudyn's documented way); the stub only admits a callable

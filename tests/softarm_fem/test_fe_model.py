@@ -193,8 +193,8 @@ def test_step_response_settles_towards_static_and_eigenfrequencies():
     swing = res.positions[:, 0] - start
     assert np.max(swing @ (static - start)) / np.linalg.norm(static - start) ** 2 > 0.8
     assert np.max(np.abs(res.positions[:, 0, 1])) < 1e-6  # a planar step stays in its plane
-    with pytest.raises(ValueError, match="step size 5 ms"):
-        m.step_response([(0.0, POSE)], 0.3, duration=0.1, step_size=5e-3)
+    with pytest.raises(ValueError, match="step size 50 ms"):
+        m.step_response([(0.0, POSE)], 0.3, duration=0.1, step_size=5e-2)
 
 
 def test_continuation_path_runs_when_the_warm_re_solve_fails_and_gives_the_same_answer():

@@ -4,7 +4,19 @@ import math
 import numpy as np
 import pytest
 
-from softarm_fem import ArmSpec, ConnectorSpec, MaterialSpec, SegmentSpec, arm_from_dict, default_arm, load_arm
+from softarm_fem import (
+    ActuationSpec,
+    ArmSpec,
+    ConnectorSpec,
+    ControlSpec,
+    MaterialSpec,
+    MountingSpec,
+    SegmentSpec,
+    SensingSpec,
+    arm_from_dict,
+    default_arm,
+    load_arm,
+)
 from softarm_fem.errors import SoftarmInputError
 from softarm_fem.spec import validate_payload
 
@@ -172,3 +184,94 @@ def test_byte_order_mark_scalar_broadcast_and_integer_values_describe_the_same_a
     spec = load_arm(path)
     assert spec.pressure_max == (200e3,) * 6 and isinstance(spec.tip_mass, float)
     assert spec.spec_hash == default_arm().spec_hash
+
+
+# --- the arm in time: actuation, sensing, control, and the Prony series of the material -------------------------
+
+
+def test_the_default_arm_is_one_arm_however_it_is_made():
+    from importlib import resources
+
+    path = resources.files("softarm_fem") / "arms" / "default.toml"
+    assert ArmSpec() == default_arm() == load_arm(path)
+
+
+def test_the_packaged_default_toml_writes_out_every_field():
+    import tomllib
+    from importlib import resources
+
+    data = tomllib.loads((resources.files("softarm_fem") / "arms" / "default.toml").read_text())
+    tables = {"segment": SegmentSpec, "material": MaterialSpec, "connector": ConnectorSpec}
+    tables |= {"mounting": MountingSpec, "actuation": ActuationSpec, "sensing": SensingSpec, "control": ControlSpec}
+    for table, cls in tables.items():
+        assert set(data[table]) == {f.name for f in dataclasses.fields(cls)}, table
+    assert set(data) == {f.name for f in dataclasses.fields(ArmSpec)} - {"segments"} | {"segment"}
+
+
+def test_time_tables_load_from_toml_and_round_trip(tmp_path):
+    path = tmp_path / "arm.toml"
+    path.write_text(
+        "[actuation]\ntime_constant = 0.0\nmax_rate = 5e5\ndead_time = 0.0\n"
+        "[sensing]\nnoise = 0.0\nlatency = 0.005\nrate = 240\nseed = 7\n"
+        "[control]\nperiod = 0.02\n"
+        "[material]\nprony_moduli = []\nprony_times = []\n"
+    )
+    spec = load_arm(path)
+    assert spec.actuation == ActuationSpec(time_constant=0.0, max_rate=5e5, dead_time=0.0)
+    assert spec.sensing == SensingSpec(noise=0.0, latency=0.005, rate=240.0, seed=7)
+    assert isinstance(spec.sensing.rate, float) and isinstance(spec.sensing.seed, int)
+    assert spec.control.period == 0.02
+    assert spec.material.prony_moduli == spec.material.prony_times == () and spec.material.relaxing_fraction == 0.0
+    assert arm_from_dict(spec.to_dict()) == spec
+
+
+@pytest.mark.parametrize(
+    "change",
+    [
+        {"actuation": ActuationSpec(dead_time=0.03)},
+        {"sensing": SensingSpec(seed=1)},
+        {"control": ControlSpec(period=0.05)},
+        {"material": MaterialSpec(prony_times=(1.0, 30.0))},
+    ],
+)
+def test_the_hash_sees_the_time_fields(change):
+    assert dataclasses.replace(default_arm(), **change).spec_hash != default_arm().spec_hash
+
+
+@pytest.mark.parametrize(
+    ("make", "message"),
+    [
+        (lambda: ActuationSpec(time_constant=-0.01), r"actuation.time_constant = -0.01 s is invalid: it must be >= 0"),
+        (lambda: ActuationSpec(time_constant=50.0), r"time_constant = 50 s is outside .* \[0, 5\] s.*probably ms"),
+        (lambda: ActuationSpec(max_rate=0.0), r"max_rate = 0 Pa/s is invalid: it must be > 0"),
+        (lambda: ActuationSpec(max_rate=1000.0 - 1), r"max_rate = 999 Pa/s .* \[1, 1e\+06\] kPa/s.*probably kPa/s"),
+        (lambda: ActuationSpec(dead_time=20.0), r"dead_time = 20 s is outside .* \[0, 1\] s.*probably ms: 20 ms"),
+        (lambda: ActuationSpec(dead_time="0.02"), r"dead_time = '0.02' is a string; it must be a number in s"),
+        (lambda: SensingSpec(noise=0.2), r"sensing.noise = 0.2 m is outside .* \[0, 50\] mm.*probably mm"),
+        (lambda: SensingSpec(latency=-1e-3), r"latency = -0.001 s is invalid: it must be >= 0"),
+        (lambda: SensingSpec(rate=0.0), r"sensing.rate = 0 Hz is invalid: it must be > 0"),
+        (lambda: SensingSpec(rate=0.12), r"rate = 0.12 Hz is outside .*probably kHz: 0.12 kHz = 120 Hz"),
+        (lambda: SensingSpec(seed=True), r"sensing.seed = True is a boolean; it must be an integer >= 0"),
+        (lambda: SensingSpec(seed=1.0), r"sensing.seed = 1.0 is a number; it must be an integer >= 0"),
+        (lambda: SensingSpec(seed=-3), r"sensing.seed = -3 is invalid: it must be an integer >= 0"),
+        (lambda: ControlSpec(period=0.0), r"control.period = 0 s is invalid: it must be > 0"),
+        (lambda: ControlSpec(period=100.0), r"period = 100 s is outside .* \[0.0001, 10\] s.*probably ms"),
+        (lambda: MaterialSpec(prony_moduli=(0.1,)), r"prony_moduli has 1 entries but material.prony_times has 2"),
+        (lambda: MaterialSpec(prony_moduli=(0.6, 0.5)), r"prony_moduli sum to 1.1; .* must be < 1"),
+        (lambda: MaterialSpec(prony_moduli=(6.0, 0.04)), r"prony_moduli\[0\] = 6 is outside .*probably %"),
+        (lambda: MaterialSpec(prony_moduli=(-0.1, 0.04)), r"prony_moduli\[0\] = -0.1 is invalid: it must be >= 0"),
+        (lambda: MaterialSpec(prony_times=(0.0, 20.0)), r"prony_times\[0\] = 0 s is invalid: it must be > 0"),
+        (lambda: MaterialSpec(prony_times=0.5), r"prony_times = 0.5 is a number; it must be a list of numbers in s"),
+        (lambda: ArmSpec(sensing=ControlSpec()), r"sensing must be a SensingSpec \(in TOML: a \[sensing\] table\)"),
+    ],
+)
+def test_invalid_time_fields_raise_naming_field_value_unit_and_range(make, message):
+    with pytest.raises(SoftarmInputError, match=message):
+        make()
+
+
+def test_a_toml_seed_must_be_an_integer(tmp_path):
+    path = tmp_path / "arm.toml"
+    path.write_text("[sensing]\nseed = 1.5\n")
+    with pytest.raises(SoftarmInputError, match=r"arm.toml: sensing.seed = 1.5 is a number; it must be an integer"):
+        load_arm(path)
