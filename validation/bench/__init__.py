@@ -14,6 +14,7 @@ import torch
 from fidelity_levels import PCCModel
 from softarm_fem import default_arm
 from validation.bench.fem import bench_fem
+from validation.bench.fem_dynamic import bench_fem_dynamic
 from validation.bench.rates import best_rate
 from validation.bench.reduced import bench_reduced
 from validation.bench.training import bench_env_steps
@@ -35,7 +36,21 @@ def bench_pcc(quick: bool) -> dict[str, float]:
     return {"pcc_forward_per_s": forward, "pcc_ik_per_s": ik}
 
 
-BENCHMARKS: list[Callable[[bool], dict[str, float]]] = [bench_pcc, bench_fem, bench_env_steps, bench_reduced]
+BENCHMARKS: list[Callable[[bool], dict[str, float]]] = [
+    bench_pcc,
+    bench_fem,
+    bench_fem_dynamic,
+    bench_env_steps,
+    bench_reduced,
+]
 """Every benchmark `softarm bench` runs, in order."""
 
-__all__ = ["BENCHMARKS", "bench_env_steps", "bench_fem", "bench_pcc", "bench_reduced", "best_rate"]
+__all__ = [
+    "BENCHMARKS",
+    "bench_env_steps",
+    "bench_fem",
+    "bench_fem_dynamic",
+    "bench_pcc",
+    "bench_reduced",
+    "best_rate",
+]
