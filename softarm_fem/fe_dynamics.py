@@ -22,6 +22,8 @@ from .fe_settings import FESettings
 from .spec import ArmSpec
 
 DEFAULT_TIME_STEP = 0.01  # [s] integrator step of the time-domain plant (docs/benchmarks.md: convergence study)
+SECTION_STRETCH_TOLERANCE = 1e-3  # [-] the sections are re-set when a chamber stretch moved by more than this
+# (relative); setting them costs ~0.5 ms, more than moving the reference (docs/benchmarks.md)
 DEFAULT_SPECTRAL_RADIUS = 0.8  # [-] generalized-alpha: damps the unresolved axial/shear modes, keeps the bending ones
 
 
@@ -56,6 +58,7 @@ class ArmDynamics:
         self._chain: BeamChain | None = None
         self._stepper: TimeStepper | None = None
         self._pressures: np.ndarray | None = None
+        self._section_stretch = np.ones(6)
 
     @property
     def time(self) -> float:
@@ -83,6 +86,7 @@ class ArmDynamics:
         self._chain = chain
         self._stepper = TimeStepper(chain, self.step_size, self.spectral_radius, from_rest=True)
         self._pressures = p
+        self._section_stretch = m.references(p[None, :])[2][0]
         return self.tip()
 
     def step(self, pressures: np.ndarray, duration: float) -> np.ndarray:
@@ -94,9 +98,9 @@ class ArmDynamics:
         """Step through effective pressures (K, 6) [Pa], each one's reference held from the previous time until its
         own time (K,) [s] (increasing, after the current time); returns the tips (K, 3) [m] at those times.
 
-        The reference (the actuated arcs) changes at every interval; the section properties (tangent stiffness,
-        mass per length) are set once per call, at the last pressure set (they change by a fraction of a percent
-        within a control period, and the long-time limit is exact).
+        The reference (the actuated arcs) changes at every interval; the section properties (tangent stiffness, mass
+        per length), which cost more to set, follow the chamber stretches to `SECTION_STRETCH_TOLERANCE`: they are
+        set again at an interval whose stretches differ from those they were last set at by more than that.
 
         Raises:
             RuntimeError: before `reset`.
@@ -111,12 +115,14 @@ class ArmDynamics:
             raise ValueError(f"need one pressure set per time: pressures {p.shape}, times {t.shape}")
         m, stepper = self.model, self._stepper
         pos, rot, stretch = m.references(p)
-        self._chain.set_sections(m._sections(p[-1], self.tau, stretch=stretch[-1]))
         tips = np.empty((t.shape[0], 3))
         for k in range(t.shape[0]):
             if self._pressures is None or not np.array_equal(p[k], self._pressures):
                 stepper.set_reference(pos[k], rot[k])
                 self._pressures = p[k]
+                if np.max(np.abs(stretch[k] / self._section_stretch - 1.0)) > SECTION_STRETCH_TOLERANCE:
+                    self._chain.set_sections(m._sections(p[k], self.tau, stretch=stretch[k]))
+                    self._section_stretch = stretch[k]
             stepper.advance(float(t[k]) - stepper.time)
             tips[k] = self.tip()
         return tips
