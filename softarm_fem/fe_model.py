@@ -318,12 +318,26 @@ class ArmFEModel:
 
     # -------------------------------------------------------------------------------------------- dynamics
     def damping_time(self) -> float:
-        """Kelvin-Voigt time constant tau = 2 zeta / omega_1 [s] of the straight unloaded arm's first mode."""
+        """Kelvin-Voigt time constant tau [s] that gives the straight, unloaded, gravity-free arm's first bending mode
+        the spec's damping ratio zeta.
+
+        The dampers act on the bending and torsion rates only, so tau = 2 zeta / omega_1 leaves the shear share of
+        mode 1's strain energy undamped (measured: zeta_1 = 0.0472 for 0.05). The modal damping is linear in tau, so
+        one damped eigen-analysis at tau_0 = 2 zeta / omega_1 gives tau = tau_0 zeta / zeta_1(tau_0). (Hanging under
+        gravity part of the restoring stiffness is the undamped pendulum stiffness: mode 1 then has zeta ~0.75x.)
+        """
+        zeta = self.spec.material.damping_ratio
+        if zeta == 0.0:
+            return 0.0
         zero = np.zeros(2 * CHAMBERS_PER_SEGMENT)
         pos, rot, _ = self._reference(zero)
         chain = BeamChain(pos, rot, self._sections(zero), formulation="ge_beam", settings=self.settings.static_solver())
-        f1 = float(chain.eigenfrequencies(1)[0])
-        return 2.0 * self.spec.material.damping_ratio / (2.0 * math.pi * f1)
+        tau0 = 2.0 * zeta / (2.0 * math.pi * float(chain.eigenfrequencies(1)[0]))
+        damped = BeamChain(
+            pos, rot, self._sections(zero, tau0), formulation="ge_beam", settings=self.settings.static_solver()
+        )
+        zeta0 = float(damped.damped_modes(1)[1][0])
+        return tau0 * zeta / zeta0
 
     def step_response(
         self,

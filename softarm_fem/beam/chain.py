@@ -149,7 +149,6 @@ class BeamChain:
             q = self._scatter(q, self._rotated_reference_displacement())
         return q
 
-    # ------------------------------------------------------------------------------------------------ loads
     def _check_node(self, node: int) -> int:
         if not (-self.n_elements - 1 <= node <= self.n_elements):
             raise ValueError(f"node index {node} is outside [0, {self.n_elements}]")
@@ -458,7 +457,8 @@ class BeamChain:
         spectral_radius: float = 0.8,
         from_rest: bool = False,
     ) -> DynamicResult:
-        """Integrate in time with Exudyn's implicit generalized-alpha solver, continuing from the current state.
+        """Integrate in time with Exudyn's implicit generalized-alpha solver, continuing from the current state (a new
+        solver per call: `stepping.TimeStepper` keeps one alive for many short intervals).
 
         Args:
             duration: simulated time [s].
@@ -467,11 +467,8 @@ class BeamChain:
             spectral_radius: generalized-alpha high-frequency spectral radius [-] (numerical damping).
             from_rest: start with zero velocities instead of the current ones.
 
-        Returns:
-            `DynamicResult` with times (T,) starting at 0 and positions (T, K, 3) [m].
-
-        Raises:
-            SolverNotConvergedError: the implicit integrator's Newton failed.
+        Returns `DynamicResult`: times (T,) from 0, positions (T, K, 3) [m]; raises `SolverNotConvergedError` if the
+        implicit integrator's Newton failed.
         """
         if not (duration > 0 and step_size > 0 and math.isfinite(duration) and math.isfinite(step_size)):
             raise ValueError(f"duration {duration} s and step size {step_size} s must be positive and finite")
@@ -489,12 +486,15 @@ class BeamChain:
 
     # -------------------------------------------------------------------------------------------- eigenvalues
     def eigenfrequencies(self, count: int = 3) -> np.ndarray:
-        """Undamped eigenfrequencies [Hz] of the chain linearised at its current state, lowest first, shape (count,).
-
-        Uses Exudyn's `ComputeODE2Eigenvalues` with the constraints (clamp, Euler-parameter norms) projected out.
-        """
+        """Undamped eigenfrequencies [Hz] of the chain linearised at its current state, lowest first, shape (count,)
+        (Exudyn's `ComputeODE2Eigenvalues`, the constraints projected out)."""
         self._assemble()
         return solver.eigenfrequencies(self.mbs, self._simulation_settings(1, False), count)
+
+    def damped_modes(self, count: int = 1) -> tuple[np.ndarray, np.ndarray]:
+        """Damped frequencies [Hz] and damping ratios [-] of the lowest `count` modes at the current state."""
+        self._assemble()
+        return solver.damped_modes(self.mbs, self._simulation_settings(1, False), count)
 
 
 __all__ = ["BeamChain"]

@@ -213,12 +213,26 @@ def integrate_implicit(
     return DynamicResult(time=np.asarray(times), positions=np.asarray(samples))
 
 
-def eigenfrequencies(mbs: exu.MainSystem, ss: exu.SimulationSettings, count: int) -> np.ndarray:
-    """Undamped eigenfrequencies [Hz] linearised at the current state, lowest first, shape (count,)."""
+def _initial_from_current(mbs: exu.MainSystem) -> None:
     sd = mbs.systemData
     state = sd.GetSystemState(configuration=exu.ConfigurationType.Current)
     sd.SetSystemState(systemStateList=state, configuration=exu.ConfigurationType.Initial)
-    values, _ = exu.solver.ComputeODE2Eigenvalues(mbs, ss, useSparseSolver=False, convert2Frequencies=False)
+
+
+def _modal_settings(ss: exu.SimulationSettings) -> exu.SimulationSettings:
+    # the analytic Jacobian: the numerical one (the static solver's cold-start choice) splits the symmetric arm's
+    # bending pair (1.4334 / 1.4343 Hz instead of 1.43458 twice) and errs by 0.2 % under load, where the analytic
+    # one matches a central-difference linearisation to 1e-8 (docs/verification.md, verification in time)
+    ss.staticSolver.newton.numericalDifferentiation.forODE2 = False
+    return ss
+
+
+def eigenfrequencies(mbs: exu.MainSystem, ss: exu.SimulationSettings, count: int) -> np.ndarray:
+    """Undamped eigenfrequencies [Hz] linearised at the current state, lowest first, shape (count,)."""
+    _initial_from_current(mbs)
+    values, _ = exu.solver.ComputeODE2Eigenvalues(
+        mbs, _modal_settings(ss), useSparseSolver=False, convert2Frequencies=False
+    )
     # the constraints (clamp, Euler-parameter norms) are projected out by Exudyn's SVD nullspace, so no
     # spurious zero eigenvalues remain; abs() guards round-off of the lowest values
     values = np.sort(np.abs(np.asarray(values, dtype=float)))
@@ -227,9 +241,25 @@ def eigenfrequencies(mbs: exu.MainSystem, ss: exu.SimulationSettings, count: int
     return np.sqrt(values[:count]) / (2.0 * math.pi)
 
 
+def damped_modes(mbs: exu.MainSystem, ss: exu.SimulationSettings, count: int) -> tuple[np.ndarray, np.ndarray]:
+    """Damped natural frequencies [Hz] and damping ratios [-] of the lowest `count` underdamped modes, linearised
+    at the current state with the damping terms (complex eigenvalues lambda = -zeta w_n +- i w_n sqrt(1 - zeta^2))."""
+    _initial_from_current(mbs)
+    values, _ = exu.solver.ComputeODE2Eigenvalues(
+        mbs, _modal_settings(ss), useSparseSolver=False, computeComplexEigenvalues=True, useAbsoluteValues=False
+    )
+    lam = np.asarray(values, dtype=complex)
+    lam = lam[lam.imag > 1e-9]  # one of each conjugate pair; overdamped (real) modes dropped
+    lam = lam[np.argsort(np.abs(lam))][:count]
+    if len(lam) < count:
+        raise RuntimeError(f"only {len(lam)} underdamped modes available, {count} requested")
+    return lam.imag / (2.0 * math.pi), -lam.real / np.abs(lam)
+
+
 __all__ = [
     "StaticAttempt",
     "dynamic_settings",
+    "damped_modes",
     "eigenfrequencies",
     "equilibrium_residual",
     "integrate_implicit",

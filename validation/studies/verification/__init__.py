@@ -17,10 +17,14 @@ the code printed. Cases (their names start with the family names that `softarm v
 - ``pcc_limit_*``: arm with gravity and payload off reproduces the PCC tip.
 - ``element_crosscheck_*``: GE beam vs ANCF cable on the arm, planar and out-of-plane poses.
 - mesh convergence of the arm's tip under gravity + 300 g: observed order, GCI at the default mesh.
+- ``dynamics_energy_*``, ``dynamics_damping_*``: free vibration of a cantilever (period, energy) and of the arm
+  (its first bending pair, its damping ratio); ``dynamics_timestep_*``: time-step convergence of the plant in time.
+- ``creep_*``, ``actuation_*``: the chamber's laws in time against independent solutions, and the creep's
+  long-time limit against the static FE.
 
 Each family lives in its own module (`elastica`, `bend45`, `linear`, `objectivity`, `arm`, `mesh`,
-`physics_consistency`, `rod_reference`, `model_form`); `run_verification` runs them in order and returns a
-`VerificationReport`.
+`physics_consistency`, `rod_reference`, `model_form`, `dynamics`, `timestep`, `chamber_time`); `run_verification`
+runs them in order and returns a `VerificationReport`.
 """
 
 from __future__ import annotations
@@ -33,6 +37,8 @@ from softarm_fem.spec import ArmSpec, default_arm
 from validation.studies.verification.arm import element_crosscheck_cases, pcc_limit_cases
 from validation.studies.verification.bend45 import bend45_cases, bend45_tip
 from validation.studies.verification.cases import CaseResult
+from validation.studies.verification.chamber_time import actuation_cases, creep_law_cases, creep_long_time_case
+from validation.studies.verification.dynamics import arm_mode_cases, cantilever_energy_cases, damping_cases
 from validation.studies.verification.elastica import (
     elastica_cantilever,
     elastica_reference_cases,
@@ -47,6 +53,7 @@ from validation.studies.verification.objectivity import arm_objectivity_cases, o
 from validation.studies.verification.physics_consistency import chamber_law_consistency_cases, mass_conservation_cases
 from validation.studies.verification.report import VerificationReport
 from validation.studies.verification.rod_reference import rod_reference_cases
+from validation.studies.verification.timestep import timestep_cases
 
 
 def run_verification(
@@ -98,6 +105,18 @@ def run_verification(
     cases += chamber_law_consistency_cases(spec)
     say("elastica_extensible")
     cases += extensible_cantilever_cases()
+    say("dynamics_energy")
+    cases += cantilever_energy_cases()
+    cases += arm_mode_cases(spec)
+    say("dynamics_damping")
+    cases += damping_cases(spec)
+    say("dynamics_timestep")
+    cases += timestep_cases(spec)
+    say("creep")
+    cases += creep_law_cases(spec)
+    cases += [creep_long_time_case(spec)]
+    say("actuation")
+    cases += actuation_cases(spec)
     say("rod_reference")
     if quick:
         cases += rod_reference_cases(spec, poses=2, payloads_g=(0.0, 300.0), progress=say)
@@ -124,9 +143,15 @@ __all__ = [
     "CaseResult",
     "MeshConvergence",
     "VerificationReport",
+    "actuation_cases",
+    "arm_mode_cases",
     "arm_objectivity_cases",
     "bend45_cases",
     "bend45_tip",
+    "cantilever_energy_cases",
+    "creep_law_cases",
+    "creep_long_time_case",
+    "damping_cases",
     "elastica_cantilever",
     "extensible_cantilever_cases",
     "elastica_reference_cases",
@@ -140,4 +165,5 @@ __all__ = [
     "rollup_cases",
     "run_verification",
     "small_deflection_cases",
+    "timestep_cases",
 ]
