@@ -114,7 +114,8 @@ class MaterialSpec:
 
     shear_modulus: float = 100e3  # [Pa] mu, relaxed; Ecoflex/Dragon-Skin-class silicone (docs/modelling.md)
     density: float = 1070.0  # [kg/m^3] cured silicone rubber
-    damping_ratio: float = 0.05  # [-] modal damping of the first bending mode, for dynamic runs only
+    damping_ratio: float = 0.05  # [-] damping ratio of the first bending mode of the straight, unloaded arm without
+    # gravity (ArmFEModel.damping_time calibrates the Kelvin-Voigt time constant on it); for dynamic runs only
     prony_moduli: tuple[float, ...] = (0.06, 0.04)  # [-] g_i, relative to G_0; each in [0, 1), sum < 1
     prony_times: tuple[float, ...] = (1.0, 20.0)  # [s] tau_i, one per g_i
 
