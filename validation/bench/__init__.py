@@ -17,6 +17,7 @@ from validation.bench.fem import bench_fem
 from validation.bench.fem_dynamic import bench_fem_dynamic
 from validation.bench.rates import best_rate
 from validation.bench.reduced import bench_reduced
+from validation.bench.reduced_time import bench_reduced_time
 from validation.bench.training import bench_env_steps
 
 
@@ -42,6 +43,7 @@ BENCHMARKS: list[Callable[[bool], dict[str, float]]] = [
     bench_fem_dynamic,
     bench_env_steps,
     bench_reduced,
+    bench_reduced_time,
 ]
 """Every benchmark `softarm bench` runs, in order."""
 
@@ -52,5 +54,6 @@ __all__ = [
     "bench_fem_dynamic",
     "bench_pcc",
     "bench_reduced",
+    "bench_reduced_time",
     "best_rate",
 ]

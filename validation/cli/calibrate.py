@@ -1,4 +1,5 @@
-"""`softarm calibrate`: FE datasets, the calibrated reduced model, and its held-out error report."""
+"""`softarm calibrate`: FE datasets, the calibrated reduced model, and its held-out error report (`--dynamics`: the
+dynamic reduced model on FE transients)."""
 
 from __future__ import annotations
 
@@ -8,12 +9,13 @@ from typing import TYPE_CHECKING
 
 from softarm_fem.errors import SoftarmInputError
 from validation.cli._common import add_arm_option, add_json_option, arm_from_args, console, positive_int
-from validation.defaults import CALIBRATE_DIR
+from validation.defaults import CALIBRATE_DIR, REDUCED_ARTIFACT
 
 if TYPE_CHECKING:  # imported lazily at run time (rich and the calibration study are heavy)
     from rich.console import Console
 
     from validation.studies.calibration import CalibrationResult
+    from validation.studies.calibration_time import DynamicCalibrationResult as CalibrationTimeResult
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -48,6 +50,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--steps", type=positive_int, default=d.reduced.steps, help="Adam steps of the residual MLP")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    add_dynamics_options(p)
     add_arm_option(p)
     add_json_option(p)
     p.set_defaults(func=run)
@@ -56,6 +59,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from validation.studies.calibration import CalibrationConfig, run_calibration, write_outputs
 
+    if args.dynamics:
+        return run_dynamics(args)
+    if args.transients is not None or args.reduced is not None:
+        raise SoftarmInputError("--transients and --reduced belong to --dynamics; add --dynamics or leave them out")
     if args.samples < 16:
         raise SoftarmInputError(f"--samples {args.samples} is too small: at least 16 FE samples are needed")
     if args.scheduler is not None:
@@ -128,6 +135,81 @@ def print_report(result: CalibrationResult, console: Console) -> None:
     console.print(
         f"FE: {result.fe_solved_samples} samples solved in {result.fe_seconds:.1f} s; fit {result.fit_seconds:.1f} s; "
         f"failed samples {result.failed}; artifact {result.artifact}"
+    )
+
+
+def add_dynamics_options(p: argparse.ArgumentParser) -> None:
+    """`--dynamics` and its options: the dynamic reduced model, fitted on FE transients about a static artifact."""
+    from fidelity_levels.reduced_time import ReducedTimeFitConfig
+
+    d = ReducedTimeFitConfig()
+    p.add_argument(
+        "--dynamics",
+        action="store_true",
+        help="fit the dynamic reduced model (modes, actuation, creep, sensor) on FE transients about --reduced",
+    )
+    p.add_argument(
+        "--reduced",
+        metavar="DIR",
+        default=None,
+        help=f"with --dynamics: the static reduced-model artifact (default {REDUCED_ARTIFACT})",
+    )
+    p.add_argument(
+        "--transients",
+        type=positive_int,
+        default=None,
+        help=f"with --dynamics: training FE transients (default {d.train.n}; held out: {d.holdout.n} per payload)",
+    )
+
+
+def run_dynamics(args: argparse.Namespace) -> int:
+    """`softarm calibrate --dynamics`: fit, score, print the per-payload table, write the artifact and JSON."""
+    from fidelity_levels.reduced_time import ReducedTimeFitConfig
+    from validation.studies.calibration_time import run_dynamic_calibration, write_outputs
+
+    if args.scheduler is not None:
+        check_scheduler(args.scheduler)
+    base = ReducedTimeFitConfig()
+    cfg = base
+    if args.transients is not None:
+        cfg = dataclasses.replace(base, train=dataclasses.replace(base.train, n=args.transients))
+    out = console()
+    spec = arm_from_args(args)
+    static = args.reduced if args.reduced is not None else str(REDUCED_ARTIFACT)
+    result = run_dynamic_calibration(
+        args.out, spec, static, cfg, scheduler=args.scheduler, workers=args.workers, log=out.print
+    )
+    print_dynamics_report(result, out)
+    write_outputs(result, args.out, args.json)
+    out.print(f"artifact {result.artifact}; report {args.out}/calibration_time.json")
+    return 0
+
+
+def print_dynamics_report(result: CalibrationTimeResult, console: Console) -> None:
+    """Held-out tip-trajectory MAE per payload: the quasi-static reduced model vs the dynamic one."""
+    from rich.table import Table
+
+    from validation.studies.calibration_time import TARGET_MAE
+    from validation.units import to_g, to_mm
+
+    r = result.report
+    tab = Table(title="held-out FE transients: tip-trajectory MAE over time vs FE [mm]")
+    for col in ("payload [g]", "n", "quasi-static", "dynamic"):
+        tab.add_column(col, justify="right")
+    for m, mae in r.heldout_mae.items():
+        tab.add_row(
+            f"{to_g(m):.0f}", str(result.config.holdout.n), f"{to_mm(r.quasi_static_mae[m]):.2f}", f"{to_mm(mae):.2f}"
+        )
+    console.print(tab)
+    verdict = "met" if result.target_met else "NOT met"
+    console.print(
+        f"target <= {to_mm(TARGET_MAE):.0f} mm at every payload: {verdict} (worst "
+        f"{to_mm(max(r.heldout_mae.values())):.2f} mm; largest instantaneous error {to_mm(r.heldout_max):.1f} mm); "
+        f"training MAE {to_mm(r.train_mae):.2f} mm; eigen regression {100 * r.eigen_fit_error:.2f} %"
+    )
+    console.print(
+        f"FE: {r.fe_transients} transients + {r.eigen_poses} eigen-analyses in {r.fe_seconds:.0f} s; fit "
+        f"{r.fit_seconds:.0f} s; total {result.wall_seconds:.0f} s"
     )
 
 

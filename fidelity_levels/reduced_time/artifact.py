@@ -1,0 +1,146 @@
+"""The dynamic reduced model's artifact: one `metadata.json` beside (not inside) the static artifact it builds on.
+
+It holds the shared artifact header (`softarm_fem.provenance.ARTIFACT_KEYS`: kind "reduced_time", format, arm-spec
+hash and name, `metadata_sha256`), the modal law, the model's structure, the path of the static reduced-model
+artifact and that artifact's own `metadata_sha256` (which covers its weights' SHA-256), package versions and
+whatever the caller adds (the fit report). Loading refuses an artifact made for another arm, an edited one, and one
+whose static artifact is missing or is no longer the one it was calibrated on.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from softarm_fem.errors import DamagedFileError, SoftarmInputError
+from softarm_fem.provenance import (
+    ArtifactKind,
+    artifact_header,
+    check_artifact,
+    package_versions,
+    with_digest,
+    write_json,
+)
+from softarm_fem.spec import ArmSpec
+
+from ..reduced import ReducedModel
+from ..reduced import read_metadata as read_static_metadata
+from ..time_fe import Effects
+from .config import ReducedTimeConfig
+from .modes import ModalLaw
+
+if TYPE_CHECKING:
+    from .model import ReducedTimeModel
+
+ARTIFACT_FORMAT = 1
+REDUCED_TIME_ARTIFACT = ArtifactKind(
+    kind="reduced_time",
+    format=ARTIFACT_FORMAT,
+    title="dynamic reduced-model artifact",
+    made="calibrated",
+    remedy="recalibrate with `softarm calibrate --dynamics`",
+    digest=True,
+)
+"""The header a dynamic reduced-model artifact's metadata.json carries (`softarm_fem.provenance.check_artifact`)."""
+METADATA = "metadata.json"
+
+
+def save_artifact(
+    model: ReducedTimeModel, path: str | Path, static_path: str | Path, metadata: dict[str, Any] | None = None
+) -> Path:
+    """Write `model` as the artifact directory `path` (created); returns `path`.
+
+    Args:
+        model: the calibrated model.
+        path: artifact directory.
+        static_path: the static reduced-model artifact the model was calibrated on (recorded with its digest).
+        metadata: extra entries (the fit report, ...).
+    """
+    path = Path(path)
+    static_path = Path(static_path).resolve()
+    static_meta = read_static_metadata(static_path, model.spec)
+    cfg = model.config
+    meta = {
+        **artifact_header(model.spec, REDUCED_TIME_ARTIFACT),
+        "static_artifact": str(static_path),
+        "static_metadata_sha256": static_meta["metadata_sha256"],
+        "form": cfg.form,
+        "substeps": cfg.substeps,
+        "control_period_s": cfg.control_period,
+        "law": model.law.to_dict(),
+        "versions": package_versions(),
+        "created_unix": time.time(),
+        **(metadata or {}),
+    }
+    path.mkdir(parents=True, exist_ok=True)
+    write_json(path / METADATA, with_digest(meta), sort_keys=True)
+    return path
+
+
+def read_metadata(path: str | Path, spec: ArmSpec | None = None) -> dict[str, Any]:
+    """The checked metadata.json of the artifact directory `path` (the arm only if `spec` is given).
+
+    Raises:
+        SoftarmInputError: no artifact there, not a dynamic reduced-model artifact of this format, edited, or (with
+            `spec`) for another arm.
+        DamagedFileError: metadata.json is not valid JSON.
+    """
+    meta_path = Path(path) / METADATA
+    if not meta_path.is_file():
+        raise SoftarmInputError(f"no dynamic reduced-model artifact at {path} (expected {METADATA})")
+    try:
+        meta = json.loads(meta_path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise DamagedFileError(f"{meta_path} is not valid JSON ({exc})") from None
+    check_artifact(meta, spec, REDUCED_TIME_ARTIFACT, meta_path)
+    return meta
+
+
+def load_artifact(
+    path: str | Path,
+    spec: ArmSpec,
+    config: ReducedTimeConfig | None = None,
+    map_location: str = "cpu",
+    static_path: str | Path | None = None,
+) -> ReducedTimeModel:
+    """Load the artifact `path` for the arm `spec`.
+
+    Args:
+        path: artifact directory.
+        spec: the arm in use.
+        config: effects (and nothing else: form, substeps and control period are the artifact's); None: all on.
+        map_location: torch device.
+        static_path: the static artifact, if it moved (it must still be the one recorded).
+
+    Raises:
+        SoftarmInputError: another arm, an edited artifact, or a static artifact that is missing or differs from the
+            one the model was calibrated on.
+    """
+    from .model import ReducedTimeModel
+
+    meta = read_metadata(path, spec)
+    static_dir = Path(static_path if static_path is not None else meta["static_artifact"])
+    static_meta = read_static_metadata(static_dir, spec)
+    if static_meta.get("metadata_sha256") != meta["static_metadata_sha256"]:
+        raise SoftarmInputError(
+            f"{Path(path) / METADATA} was calibrated on the static artifact with 'metadata_sha256' "
+            f"{meta['static_metadata_sha256']!r}, but {static_dir} holds {static_meta.get('metadata_sha256')!r}; "
+            f"{REDUCED_TIME_ARTIFACT.remedy} on this static model"
+        )
+    try:
+        law = ModalLaw.from_dict(meta["law"])
+        effects = config.effects if config is not None else Effects()
+        cfg = ReducedTimeConfig(
+            form=meta["form"], effects=effects, substeps=meta["substeps"], control_period=meta["control_period_s"]
+        )
+    except (KeyError, TypeError, ValueError) as exc:
+        raise DamagedFileError(f"dynamic reduced-model artifact {path} is incomplete: {exc}") from None
+    static = ReducedModel.load(static_dir, spec, map_location)
+    model = ReducedTimeModel(static, law.to(map_location), cfg)
+    model.metadata = meta
+    return model
+
+
+__all__ = ["ARTIFACT_FORMAT", "METADATA", "REDUCED_TIME_ARTIFACT", "load_artifact", "read_metadata", "save_artifact"]

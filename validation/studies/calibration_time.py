@@ -1,0 +1,110 @@
+"""`softarm calibrate --dynamics`: FE transients -> the dynamic reduced model -> its held-out trajectory error.
+
+Thin layer over `fidelity_levels.reduced_time.fit_reduced_time`: loads the static reduced model, runs the FE work on
+one executor, writes the artifact to `OUT/reduced_time/` and the numbers (mm, g) to `OUT/calibration_time.json`.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from fidelity_levels.reduced import ReducedModel
+from fidelity_levels.reduced_time import ReducedTimeFitConfig, ReducedTimeReport, fit_reduced_time
+from softarm_fem.provenance import write_json
+from softarm_fem.spec import ArmSpec
+from validation.units import to_g, to_mm
+
+REDUCED_TIME_SUBDIR = "reduced_time"
+"""The dynamic artifact's folder inside the output folder."""
+TARGET_MAE = 1e-3  # [m] held-out tip-trajectory MAE the dynamic model aims for, at every payload
+
+
+@dataclass(frozen=True)
+class DynamicCalibrationResult:
+    """What `softarm calibrate --dynamics` reports (SI inside; `to_json` converts to mm and g)."""
+
+    artifact: Path
+    static_artifact: Path
+    report: ReducedTimeReport
+    config: ReducedTimeFitConfig
+    wall_seconds: float  # [s] the whole calibration, FE included
+
+    @property
+    def target_met(self) -> bool:
+        """Every payload's held-out MAE is at or below `TARGET_MAE`."""
+        return all(v <= TARGET_MAE for v in self.report.heldout_mae.values())
+
+    def to_json(self) -> dict[str, Any]:
+        """calibration_time.json: per-payload errors in mm keyed by payload in g, sizes, times."""
+        r = self.report
+
+        def per_payload(d: dict[float, float]) -> dict[str, float]:
+            return {f"{to_g(m):g}": float(to_mm(v)) for m, v in d.items()}
+
+        return {
+            "heldout_mae_mm": per_payload(r.heldout_mae),
+            "heldout_max_mm": float(to_mm(r.heldout_max)),
+            "quasi_static_mae_mm": per_payload(r.quasi_static_mae),
+            "train_mae_mm": float(to_mm(r.train_mae)),
+            "target_mae_mm": float(to_mm(TARGET_MAE)),
+            "target_met": self.target_met,
+            "form": self.config.model.form,
+            "fe_transients": r.fe_transients,
+            "heldout_transients_per_payload": self.config.holdout.n,
+            "transient_duration_s": self.config.train.duration,
+            "eigen_poses": r.eigen_poses,
+            "eigen_fit_error_pct": 100.0 * r.eigen_fit_error,
+            "fe_s": r.fe_seconds,
+            "fit_s": r.fit_seconds,
+            "wall_s": self.wall_seconds,
+            "artifact": str(self.artifact),
+            "static_artifact": str(self.static_artifact),
+            "law": r.law,
+        }
+
+
+def run_dynamic_calibration(
+    out: str | Path,
+    spec: ArmSpec,
+    static_path: str | Path,
+    config: ReducedTimeFitConfig,
+    *,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    log: Callable[[str], None] | None = None,
+) -> DynamicCalibrationResult:
+    """Fit and score the dynamic reduced model on the static artifact `static_path`; write its artifact.
+
+    Raises:
+        SoftarmInputError: no static artifact at `static_path`, or one for another arm.
+    """
+    t0 = time.perf_counter()
+    static = ReducedModel.load(static_path, spec)
+    model, report, _ = fit_reduced_time(spec, static, config, scheduler=scheduler, workers=workers, log=log)
+    wall = time.perf_counter() - t0
+    artifact = Path(out) / REDUCED_TIME_SUBDIR
+    partial = DynamicCalibrationResult(artifact, Path(static_path), report, config, wall)
+    model.save(artifact, static_path, {"report": partial.to_json()})
+    return partial
+
+
+def write_outputs(result: DynamicCalibrationResult, out: str | Path, json_path: str | Path | None) -> dict[str, Any]:
+    """calibration_time.json in `out` (and the same JSON at `json_path`)."""
+    payload = result.to_json()
+    write_json(Path(out) / "calibration_time.json", payload)
+    if json_path is not None:
+        write_json(json_path, payload)
+    return payload
+
+
+__all__ = [
+    "REDUCED_TIME_SUBDIR",
+    "TARGET_MAE",
+    "DynamicCalibrationResult",
+    "run_dynamic_calibration",
+    "write_outputs",
+]
