@@ -54,7 +54,7 @@ class ArmDynamics:
         self.spec = spec
         self.step_size = float(step_size)
         self.spectral_radius = float(spectral_radius)
-        self.tau = self.model.damping_time() if damping else 0.0
+        self.tau = _damping_time(self.model) if damping else 0.0
         self._chain: BeamChain | None = None
         self._stepper: TimeStepper | None = None
         self._pressures: np.ndarray | None = None
@@ -131,6 +131,18 @@ class ArmDynamics:
         """Current tip position (3,) [m]."""
         assert self._chain is not None
         return self._chain.node_position(-1)
+
+
+_DAMPING_TIMES: dict[tuple[ArmSpec, FESettings], float] = {}  # (arm, settings) -> tau [s]: an eigen-analysis each
+
+
+def _damping_time(model: ArmFEModel) -> float:
+    """`ArmFEModel.damping_time`, computed once per arm and settings in this process (two eigen-analyses, ~0.2 s:
+    an evaluation builds a plant per episode)."""
+    key = (model.spec, model.settings)
+    if key not in _DAMPING_TIMES:
+        _DAMPING_TIMES[key] = model.damping_time()
+    return _DAMPING_TIMES[key]
 
 
 __all__ = ["DEFAULT_TIME_STEP", "ArmDynamics", "SolverNotConvergedError"]

@@ -2,7 +2,8 @@
 
 verify (the FE model solves its equations right) -> calibrate (FE datasets, reduced model) -> validate (PCC and
 reduced vs FE) -> train RRL and RL (rsl-rl PPO on the reduced model, several seeds) -> evaluate (Table 1 on reduced
-and FE, sim-to-sim gap) -> training efficiency (learning curves on reduced, checkpoints on FE) -> report.
+and FE, sim-to-sim gap) -> evaluate in time (every controller on the static FE and on the FE in time: inertia,
+pneumatic lag, creep, the sensor) -> training efficiency (learning curves on reduced, checkpoints on FE) -> report.
 
 Every stage writes its results under the output folder with a key (arm hash + the stage's settings); a rerun with
 the same key loads them instead of recomputing, so an interrupted pipeline resumes at the first unfinished stage.
@@ -64,6 +65,13 @@ class PipelineConfig:
     fe_eval_targets_per_payload: int = 4  # [-] held-out FE targets per payload per checkpoint (16 episodes)
     points: int = TRAJECTORY_POINTS  # [-] points per trajectory (paper: 50)
     device: str = "cpu"  # torch device for training
+    # the evaluation in time (validation.studies.time_evaluation; None: its defaults)
+    time_points: int = 5  # [-] fixed targets per trajectory, each for `time_budget` seconds
+    time_budget: float = 3.0  # [s]
+    time_payloads: tuple[float, ...] | None = None  # [kg] None: 0/100/200/300 g
+    time_laps: tuple[tuple[str, float], ...] | None = None  # [s] lap time per trajectory; None: circle 10, Viviani 20
+    time_rates: tuple[float, ...] | None = None  # [Hz] None: the arm's control rate and half of it
+    time_effects_budget: bool = True  # also the moving targets with each effect off (the error budget)
 
     @staticmethod
     def quick_config() -> PipelineConfig:
@@ -80,6 +88,10 @@ class PipelineConfig:
             fe_checkpoints=2,
             fe_eval_targets_per_payload=2,
             points=8,
+            time_points=2,
+            time_budget=2.0,
+            time_payloads=(0.0, 0.3),
+            time_laps=(("circle", 4.0), ("viviani", 4.0)),
         )
 
 
@@ -224,6 +236,56 @@ class Pipeline:
         write_json(path, with_key(report.to_dict(), key))
         return report
 
+    def time_config(self) -> Any:
+        """The `TimeEvaluationConfig` of this pipeline's sizes."""
+        from validation.studies.time_evaluation import LAP_TIMES, TimeEvaluationConfig
+
+        c = self.config
+        base = TimeEvaluationConfig()
+        return dataclasses.replace(
+            base,
+            points=c.time_points,
+            budget=c.time_budget,
+            payloads=base.payloads if c.time_payloads is None else tuple(c.time_payloads),
+            lap_times=LAP_TIMES if c.time_laps is None else tuple(c.time_laps),
+            control_hz=None if c.time_rates is None else tuple(c.time_rates),
+            effects_budget=c.time_effects_budget,
+        )
+
+    def evaluate_time(self, policy_dirs: dict[str, str]) -> dict[str, Any]:
+        """Every controller on the static FE and on the FE in time (`softarm evaluate --time`); its JSON."""
+        from validation.reporting.time_evaluation import plot_time_convergence, plot_time_tracking
+        from validation.studies.policies import load_policies
+        from validation.studies.time_evaluation import evaluate_in_time
+
+        cfg = self.time_config()
+        key = _key(
+            self.spec,
+            "evaluate_time",
+            cfg,
+            sorted(policy_dirs.items()),
+            [_file_hash(Path(d) / "policy.json") for d in policy_dirs.values()],
+        )
+        path = self.out / "evaluate_time.json"
+        if (hit := cached_stage(path, key)) is not None:
+            self.reused.append("evaluate_time")
+            return {k: v for k, v in hit.items() if k != "stage_key"}
+        self.log("[evaluate in time] IK, Jacobian closed loop, RRL and RL on the static FE and the FE in time ...")
+        policies = load_policies(list(policy_dirs.values()), self.spec)
+
+        def progress(done: int, total: int, simulated: float) -> None:
+            if done == total or done % max(total // 10, 1) == 0:
+                self.log(f"  {done}/{total} episodes, {simulated:.0f} s simulated")
+
+        report = evaluate_in_time(self.spec, policies, cfg, progress=progress)
+        if "moving" in cfg.tasks:
+            plot_time_tracking(report, self.figures / "time_tracking.png")
+        if "points" in cfg.tasks:
+            plot_time_convergence(report, self.figures / "time_convergence.png")
+        document = report.to_dict()
+        write_json(path, with_key(document, key))
+        return document
+
     def fe_curve(self, run: TrainRun) -> FECurve:
         """Held-out MAE on the FE model of each saved checkpoint of one run (env steps, MAE [mm])."""
         from training.evaluation import held_out_tasks
@@ -274,11 +336,13 @@ class Pipeline:
         }
         first = {policy_name(prior): rs[0].directory for prior, rs in runs.items()}
         evaluation = self.evaluate(cal.artifact, first)
+        in_time = self.evaluate_time(first)
         self.log("[efficiency] checkpoints of every run on the FE model ...")
         fe_curves: dict[str, list[FECurve]] = {p: [self.fe_curve(r) for r in rs] for p, rs in runs.items()}
         summary = PipelineSummary(
             table1=evaluation.rows,
             gap=evaluation.gap,
+            time_evaluation=in_time,
             efficiency=EfficiencySummary.of(runs, fe_curves),
             verify_passed=bool(verify.passed),
             calibration_holdout_mae_mm=cal.reduced_holdout_mae_mm,

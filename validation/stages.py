@@ -224,6 +224,7 @@ class PipelineSummary:
     reused_stages: list[str]
     wall_s: float  # [s]
     versions: dict[str, str | None]  # package -> installed version, None where not installed
+    time_evaluation: dict[str, Any] = field(default_factory=dict)  # `TimeReport.to_dict()` of the evaluation in time
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -239,6 +240,7 @@ class PipelineSummary:
             "reused_stages": self.reused_stages,
             "wall_s": self.wall_s,
             "versions": self.versions,
+            "time_evaluation": self.time_evaluation,
         }
 
     @staticmethod
@@ -256,6 +258,7 @@ class PipelineSummary:
             reused_stages=data["reused_stages"],
             wall_s=data["wall_s"],
             versions=data["versions"],
+            time_evaluation=data.get("time_evaluation", {}),
         )
 
 

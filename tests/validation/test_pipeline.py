@@ -34,6 +34,12 @@ SMOKE = dataclasses.replace(
     fe_checkpoints=1,
     fe_eval_targets_per_payload=1,
     points=3,
+    time_points=1,
+    time_budget=0.5,
+    time_payloads=(0.2,),
+    time_laps=(("circle", 1.0), ("viviani", 1.0)),
+    time_rates=(10.0,),
+    time_effects_budget=False,
 )
 """Every stage for real at the smallest size that still exercises it (a few PPO iterations per method)."""
 
@@ -77,8 +83,18 @@ def test_pipeline_end_to_end(quick_run):
         "fig8_learning_curves",
         "sim_to_sim_gap",
         "mesh_convergence",
+        "time_tracking",
+        "time_convergence",
     ):
         assert (out / "figures" / f"{name}.png").read_bytes()[:4] == b"\x89PNG"
+    # the evaluation in time: every controller on both plants, on both tasks
+    rows = summary.time_evaluation["rows"]
+    assert {(r["controller"], r["plant"], r["task"]) for r in rows} == {
+        (c, p, t)
+        for c in ("ik_open_loop", "jacobian_closed_loop", "rrl", "rl")
+        for p in ("fem_static", "fem_time")
+        for t in ("points", "moving")
+    }
 
 
 def test_report_opens_with_the_headline_and_keeps_verification_for_the_appendix(quick_run):
@@ -99,7 +115,15 @@ def test_rerun_reuses_every_finished_stage_and_recomputes_nothing(quick_run):
     out, first = quick_run
     before = _stage_files(out)
     again = Pipeline(out, config=SMOKE, log=lambda _s: None).execute()
-    assert set(again.reused_stages) == {"verify", "calibrate", "validate", "train rrl-s0", "train rl-s0", "evaluate"}
+    assert set(again.reused_stages) == {
+        "verify",
+        "calibrate",
+        "validate",
+        "train rrl-s0",
+        "train rl-s0",
+        "evaluate",
+        "evaluate_time",
+    }
     # a stage that recomputed would have rewritten its JSON, datasets, checkpoints or figures (atomic renames)
     assert _stage_files(out) == before
     # what the resumed run read back is what the first run computed

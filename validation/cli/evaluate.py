@@ -1,11 +1,15 @@
-"""`softarm evaluate`: the paper's Table 1 on the reduced model and the FE ground truth, with the sim-to-sim gap."""
+"""`softarm evaluate`: the paper's Table 1 on the reduced model and the FE ground truth, with the sim-to-sim gap;
+with `--time`, every controller in closed loop on the FE arm in time (inertia, pneumatic lag, creep, the sensor)."""
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
+from softarm_fem.errors import SoftarmInputError
 from softarm_fem.provenance import package_versions, write_json
 from validation import paper
 from validation.cli._common import (
@@ -14,7 +18,9 @@ from validation.cli._common import (
     add_task_options,
     arm_from_args,
     console,
+    parse_list,
     parse_names,
+    positive_float,
     positive_int,
     table,
     tasks_from_args,
@@ -27,6 +33,11 @@ from validation.studies.evaluation import (
     evaluate_controllers,
 )
 from validation.studies.policies import load_policies
+from validation.studies.time_episodes import TIME_PLANTS, TIME_TASKS
+from validation.studies.time_evaluation import MAX_CONTROL_HZ, TimeEvaluationConfig
+
+if TYPE_CHECKING:
+    from validation.studies.time_report import TimeReport
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -39,30 +50,41 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="a policy directory from softarm train (repeat for RRL and RL; its prior names it)",
     )
     add_task_options(p)
-    p.add_argument("--plants", default=",".join(PLANTS), help=f"comma-separated among {', '.join(PLANTS)}")
+    p.add_argument(
+        "--plants",
+        default=None,
+        help=f"comma-separated among {', '.join(PLANTS)} (default all); with --time among {', '.join(TIME_PLANTS)}",
+    )
     p.add_argument(
         "--points",
         type=positive_int,
-        default=paper.TRAJECTORY_POINTS,
-        help=f"points per trajectory (default {paper.TRAJECTORY_POINTS}, as in the paper)",
+        default=None,
+        help=f"points per trajectory, uniformly spaced (default {paper.TRAJECTORY_POINTS}, as in the paper; with "
+        f"--time {TimeEvaluationConfig.points} fixed targets, --points {paper.TRAJECTORY_POINTS} for all)",
     )
     p.add_argument("--jacobian", default="pcc", choices=("pcc", "reduced"), help="Jacobian of the closed-loop baseline")
     p.add_argument("--plots", metavar="DIR", default=None, help="write tracking figures (PNG) into DIR")
+    add_time_options(p)
     add_arm_option(p)
     add_json_option(p)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.time:
+        return run_time(args)
+    unused = [flag for flag, dest in TIME_ONLY if getattr(args, dest) not in (None, False)]
+    if unused:
+        raise SoftarmInputError(f"{unused[0]} is an option of the evaluation in time; add --time")
     spec = arm_from_args(args)
-    plants = parse_names(args.plants, "--plants", PLANTS)
+    plants = parse_names(args.plants or ",".join(PLANTS), "--plants", PLANTS)
     trajectories, payloads = tasks_from_args(args)
     config = EvaluationConfig(
         trajectories=trajectories,
         payloads=payloads,
         plants=plants,
         jacobian_model=args.jacobian,
-        points=args.points,
+        points=args.points or paper.TRAJECTORY_POINTS,
     )
     policies = load_policies(args.policy, spec)
     reduced = None
@@ -139,4 +161,192 @@ def print_table1(report: EvaluationReport, out) -> None:
         )
         for gr in report.gap:
             tab.add_row(gr.policy, gr.trajectory, f"{gr.payload_g:g}", f"{gr.gap_mm:+.2f}")
+        out.print(tab)
+
+
+# ---------------------------------------------------------------------------------------------------- --time
+TIME_ONLY = (
+    ("--controllers", "controllers"),
+    ("--tasks", "tasks"),
+    ("--control-hz", "control_hz"),
+    ("--time-budget", "time_budget"),
+    ("--lap-times", "lap_times"),
+    ("--budget-payload", "budget_payload"),
+    ("--budget-trajectories", "budget_trajectories"),
+    ("--no-effects-budget", "no_effects_budget"),
+    ("--workers", "workers"),
+    ("--scheduler", "scheduler"),
+)
+"""(flag, dest) of the options that only the evaluation in time uses."""
+
+
+def add_time_options(p: argparse.ArgumentParser) -> None:
+    """The options of `softarm evaluate --time` (docs/evaluation_in_time.md)."""
+    from validation.studies.time_controllers import TIME_CONTROLLERS
+
+    d = TimeEvaluationConfig()
+    g = p.add_argument_group("evaluation in time (--time)")
+    g.add_argument(
+        "--time",
+        action="store_true",
+        help="run every controller in closed loop on the FE arm in time (inertia, lag, creep, sensor) and on the "
+        "static FE through the same loop, instead of Table 1",
+    )
+    g.add_argument(
+        "--controllers",
+        default=None,
+        help=f"comma-separated among {', '.join(TIME_CONTROLLERS)} (default: ik_open_loop, jacobian_closed_loop "
+        "and each --policy)",
+    )
+    g.add_argument("--tasks", default=None, help=f"comma-separated among {', '.join(TIME_TASKS)} (default both)")
+    g.add_argument(
+        "--control-hz",
+        default=None,
+        metavar="HZ",
+        help=f"control rates [Hz], comma-separated, each in (0, {MAX_CONTROL_HZ:g}] Hz (default: the arm's "
+        "control.period as a rate, and half of it: 10,5 for the default arm); the first one is the budget's",
+    )
+    g.add_argument(
+        "--time-budget",
+        type=positive_float("s"),
+        default=None,
+        metavar="S",
+        help=f"seconds per fixed target (default {d.budget:g} s)",
+    )
+    laps = ",".join(f"{name}={s:g}" for name, s in d.lap_times)
+    g.add_argument(
+        "--lap-times",
+        default=None,
+        metavar="NAME=S,...",
+        help=f"seconds per lap of each moving target (default {laps})",
+    )
+    g.add_argument(
+        "--budget-payload",
+        type=float,
+        default=None,
+        metavar="G",
+        help=f"payload [g] of the effects budget (default {d.budget_payload * 1e3:g} g)",
+    )
+    g.add_argument(
+        "--budget-trajectories",
+        default=None,
+        help="moving targets of the effects budget, comma-separated among --trajectories (default the first)",
+    )
+    g.add_argument("--no-effects-budget", action="store_true", help="skip the runs with one effect off")
+    g.add_argument("--workers", type=positive_int, default=None, help="local worker processes (default: one per core)")
+    g.add_argument("--scheduler", default=None, metavar="ADDR", help="Dask scheduler address, e.g. tcp://host:8786")
+
+
+def time_config_from_args(args: argparse.Namespace) -> TimeEvaluationConfig:
+    """The `TimeEvaluationConfig` of the command line (each flag checked, naming the flag)."""
+    from validation.studies.time_controllers import TIME_CONTROLLERS
+    from validation.units import GRAM
+
+    if args.reduced:
+        raise SoftarmInputError("--reduced has no use with --time: the evaluation in time runs on the FE arm only")
+    trajectories, payloads = tasks_from_args(args)
+    d = TimeEvaluationConfig()
+    kw: dict = {"trajectories": trajectories, "payloads": payloads}
+    if args.plants is not None:
+        kw["plants"] = parse_names(args.plants, "--plants", TIME_PLANTS)
+    if args.controllers is not None:
+        kw["controllers"] = parse_names(args.controllers, "--controllers", TIME_CONTROLLERS)
+    if args.tasks is not None:
+        kw["tasks"] = parse_names(args.tasks, "--tasks", TIME_TASKS)
+    if args.control_hz is not None:
+        rates = parse_list(args.control_hz, "--control-hz", "Hz")
+        for hz in rates:
+            if not 0.0 < hz <= MAX_CONTROL_HZ:
+                raise SoftarmInputError(f"--control-hz {hz:g} Hz is outside (0, {MAX_CONTROL_HZ:g}] Hz")
+        kw["control_hz"] = tuple(rates)
+    if args.points is not None:
+        kw["points"] = args.points
+    if args.time_budget is not None:
+        kw["budget"] = args.time_budget
+    if args.lap_times is not None:
+        kw["lap_times"] = parse_lap_times(args.lap_times, d.lap_times)
+    if args.budget_payload is not None:
+        kw["budget_payload"] = args.budget_payload * GRAM
+    if args.budget_trajectories is not None:
+        kw["budget_trajectories"] = parse_names(args.budget_trajectories, "--budget-trajectories", trajectories)
+    kw["effects_budget"] = not args.no_effects_budget
+    if args.scheduler is not None:
+        from validation.cli.calibrate import check_scheduler
+
+        check_scheduler(args.scheduler)
+    return dataclasses.replace(d, **kw)
+
+
+def parse_lap_times(text: str, defaults: tuple[tuple[str, float], ...]) -> tuple[tuple[str, float], ...]:
+    """'circle=10,viviani=20' [s] into (name, seconds) pairs over `defaults` (names not given keep theirs)."""
+    laps = dict(defaults)
+    for item in (s.strip() for s in text.split(",") if s.strip()):
+        name, sep, value = item.partition("=")
+        if not sep or name.strip() not in laps:
+            raise SoftarmInputError(
+                f"--lap-times {item!r} must be NAME=SECONDS with NAME among {', '.join(laps)}, e.g. circle=10"
+            )
+        laps[name.strip()] = parse_list(value, f"--lap-times {name.strip()}", "s")[0]
+        if laps[name.strip()] <= 0.0:
+            raise SoftarmInputError(f"--lap-times {item}: {value} s must be a finite number > 0 s")
+    return tuple(laps.items())
+
+
+def run_time(args: argparse.Namespace) -> int:
+    """`softarm evaluate --time`: the table, the figures and the JSON of `evaluate_in_time`."""
+    from validation.reporting.time_evaluation import plot_time_convergence, plot_time_tracking
+    from validation.studies.time_evaluation import config_dict, evaluate_in_time, plan_episodes
+
+    spec = arm_from_args(args)
+    config = time_config_from_args(args)
+    policies = load_policies(args.policy, spec)
+    episodes = plan_episodes(spec, policies, config)  # checks everything before any worker starts
+    out = console()
+    rates = ", ".join(f"{hz:g}" for hz in config.rates(spec))
+    out.print(
+        f"{len(episodes)} episodes, {sum(e.simulated_s for e in episodes):.0f} s simulated, control at {rates} Hz"
+    )
+    trained_on = {name: _trained_on(pol) for name, pol in policies.items()}
+    t0 = time.perf_counter()
+    with out.status("evaluating in time ...") as status:
+
+        def progress(done: int, total: int, simulated: float) -> None:
+            status.update(f"evaluating in time: {done}/{total} episodes, {simulated:.0f} s simulated")
+
+        report = evaluate_in_time(spec, policies, config, args.scheduler, args.workers, progress, episodes)
+    wall = time.perf_counter() - t0
+    print_time_tables(report, out)
+    for failure in report.failures:
+        out.print(f"solver failure: {failure}")
+    cpu = sum(report.episode_cpu_s.values())
+    out.print(f"{wall:.1f} s on this machine ({report.simulated_s:.0f} s simulated, {cpu:.0f} CPU-s in the episodes)")
+    if args.plots:
+        folder = Path(args.plots)
+        if "moving" in config.tasks:
+            for traj in config.trajectories:
+                out.print(f"wrote {plot_time_tracking(report, folder / f'time_tracking_{traj}.png', traj)}")
+        if "points" in config.tasks:
+            out.print(f"wrote {plot_time_convergence(report, folder / 'time_convergence.png')}")
+    if args.json:
+        write_json(
+            args.json,
+            {
+                **report.to_dict(),
+                "config": config_dict(config, spec),
+                "trained_on": trained_on,
+                "wall_s": wall,
+                "versions": package_versions(),
+            },
+        )
+    return 1 if report.failures else 0
+
+
+def print_time_tables(report: TimeReport, out) -> None:
+    """The tables of `validation.reporting.time_evaluation.time_tables`, with rich."""
+    from validation.reporting.time_evaluation import time_tables
+
+    for t in time_tables(report):
+        tab = table(t.title, t.columns)
+        for row in t.rows:
+            tab.add_row(*row)
         out.print(tab)

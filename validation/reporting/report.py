@@ -121,12 +121,35 @@ def write_report(path: Path, summary: PipelineSummary, verify: VerificationRepor
     lines += _headline(summary, verify, cal)
     lines += _ladder_and_table1(summary, cal)
     lines += _gap_section(summary, verify)
+    lines += _time_section(summary)
     lines += _efficiency_section(summary.efficiency)
     lines += _pcc_section(summary)
     lines += _calibration_section(cal)
     lines += _verification_summary(verify)
     lines += _verification_appendix(verify)
     return write_atomic(path, "\n".join(lines) + "\n")
+
+
+# ------------------------------------------------------------------------------------------------------ in time
+def _time_section(summary: PipelineSummary) -> list[str]:
+    """The evaluation in time: its tables (`validation.reporting.time_evaluation.time_markdown`)."""
+    from validation.reporting.time_evaluation import time_markdown
+    from validation.studies.time_report import TimeReport
+
+    lines = ["## 3. Controllers in time: the static FE vs the FE with inertia, lag, creep and the sensor", ""]
+    if not summary.time_evaluation:
+        return [*lines, "Not run.", ""]
+    report = TimeReport.from_dict(summary.time_evaluation)
+    lines += [
+        "Each controller decides once per control period from the measured tip; `fem_static` is today's static "
+        "ground truth (a static FE solve per step), `fem_time` the FE model in time with every effect on. "
+        "Figures: `figures/time_tracking.png`, `figures/time_convergence.png`.",
+        "",
+        time_markdown(report),
+    ]
+    if report.failures:
+        lines += [f"Episodes that did not finish: {len(report.failures)} ({'; '.join(report.failures[:3])}).", ""]
+    return lines
 
 
 # --------------------------------------------------------------------------------------------------- headline
@@ -243,7 +266,7 @@ def _gap_section(summary: PipelineSummary, verify: VerificationReport) -> list[s
 
 # ----------------------------------------------------------------------------------------------- efficiency
 def _efficiency_section(eff: EfficiencySummary) -> list[str]:
-    lines = ["## 3. Training efficiency (paper Fig. 8)", ""]
+    lines = ["## 4. Training efficiency (paper Fig. 8)", ""]
     header = [
         "method",
         "seed",
@@ -284,7 +307,7 @@ def _efficiency_section(eff: EfficiencySummary) -> list[str]:
 # ---------------------------------------------------------------------------------------------- PCC prior
 def _pcc_section(summary: PipelineSummary) -> list[str]:
     """The validation rows (paper Fig. 4) and the PCC error budget."""
-    lines = ["## 4. How far is the PCC prior from the ground truth? (paper Fig. 4)", ""]
+    lines = ["## 5. How far is the PCC prior from the ground truth? (paper Fig. 4)", ""]
     rows = [
         [r.level, r.metric, r.trajectory, f"{r.payload_g:g}", f"{r.mae_mm:.2f}", f"{r.max_mm:.2f}"]
         for r in summary.validation
@@ -305,7 +328,7 @@ def _pcc_section(summary: PipelineSummary) -> list[str]:
 # -------------------------------------------------------------------------------------------- calibration
 def _calibration_section(cal: CalibrationSummary) -> list[str]:
     lines = [
-        "## 5. The calibrated reduced model",
+        "## 6. The calibrated reduced model",
         "",
         f"Held-out MAE against FE: {cal.reduced_holdout_mae_mm:.3f} mm (PCC: {cal.pcc_holdout_mae_mm:.1f} mm; "
         f"physics part alone: {cal.physics_holdout_mae_mm:.2f} mm); {cal.failed_samples} failed FE samples.",
@@ -323,7 +346,7 @@ def _verification_summary(verify: VerificationReport) -> list[str]:
     failed = [c.name for c in verify.cases if not c.passed]
     verdict = "All cases passed" if verify.passed else "SOME CASES FAILED"
     line = f"**{verdict}** ({n_pass} of {len(verify.cases)}{'' if not failed else ': failed ' + ', '.join(failed)})."
-    lines = ["## 6. Verification of the FE ground truth", "", line + " The full table is in Appendix A."]
+    lines = ["## 7. Verification of the FE ground truth", "", line + " The full table is in Appendix A."]
     mc = verify.mesh_convergence
     if mc is not None:
         lines += [
