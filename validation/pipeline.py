@@ -65,9 +65,9 @@ class PipelineConfig:
     fe_eval_targets_per_payload: int = 4  # [-] held-out FE targets per payload per checkpoint (16 episodes)
     points: int = TRAJECTORY_POINTS  # [-] points per trajectory (paper: 50)
     device: str = "cpu"  # torch device for training
-    # the evaluation in time (validation.studies.time_evaluation; None: its defaults)
-    time_points: int = 5  # [-] fixed targets per trajectory, each for `time_budget` seconds
-    time_budget: float = 3.0  # [s]
+    # the evaluation in time (validation.studies.time_evaluation; None: the defaults of `softarm evaluate --time`)
+    time_points: int | None = None  # [-] fixed targets per trajectory, each for `time_budget` seconds
+    time_budget: float | None = None  # [s]
     time_payloads: tuple[float, ...] | None = None  # [kg] None: 0/100/200/300 g
     time_laps: tuple[tuple[str, float], ...] | None = None  # [s] lap time per trajectory; None: circle 10, Viviani 20
     time_rates: tuple[float, ...] | None = None  # [Hz] None: the arm's control rate and half of it
@@ -244,8 +244,8 @@ class Pipeline:
         base = TimeEvaluationConfig()
         return dataclasses.replace(
             base,
-            points=c.time_points,
-            budget=c.time_budget,
+            points=base.points if c.time_points is None else c.time_points,
+            budget=base.budget if c.time_budget is None else c.time_budget,
             payloads=base.payloads if c.time_payloads is None else tuple(c.time_payloads),
             lap_times=LAP_TIMES if c.time_laps is None else tuple(c.time_laps),
             control_hz=None if c.time_rates is None else tuple(c.time_rates),
