@@ -173,8 +173,31 @@ def _headline(summary: PipelineSummary, verify: VerificationReport, cal: Calibra
         f"{_fmt(max(gaps) if gaps else None, 3)} mm, against a model-form spread of the ground truth itself of "
         f"{_range(spread, 2)}. RRL needs {_fmt(ratio, 3)} of RL's env steps to reach "
         f"{paper.TARGET_MAE_MM:g} mm on the reduced model (paper: {paper.STEPS_RATIO:g})."
-    )
+    ) + _time_headline(summary)
     return ["## Headline", "", abstract, "", *_targets(summary), ""]
+
+
+def _time_headline(summary: PipelineSummary) -> str:
+    """One sentence on the moving targets in time: each controller's MAE range, static FE vs FE in time, at the
+    first control rate (the arm's own)."""
+    rows = summary.time_evaluation.get("rows", []) if summary.time_evaluation else []
+    moving = [r for r in rows if r["task"] == "moving" and r["effects"] in ("none", "all")]
+    if not moving:
+        return ""
+    rate = moving[0]["control_hz"]
+    parts = []
+    for c in dict.fromkeys(r["controller"] for r in moving):
+        mae = {
+            p: [r["mae_mm"] for r in moving if (r["controller"], r["plant"], r["control_hz"]) == (c, p, rate)]
+            for p in ("fem_static", "fem_time")
+        }
+        if all(mae.values()) and not any(v is None for vs in mae.values() for v in vs):
+            parts.append(f"{c} {_range(mae['fem_static'], 1)} static, {_range(mae['fem_time'], 1)} in time")
+    return (
+        f" On moving targets at {rate:g} Hz, deciding from the measured tip (section 3): " + "; ".join(parts) + "."
+        if parts
+        else ""
+    )
 
 
 def _targets(summary: PipelineSummary) -> list[str]:
