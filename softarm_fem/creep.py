@@ -154,16 +154,7 @@ class Creep:
         cached = self._propagators.get(h)
         if cached is not None:
             return cached
-        n = self._g.size
-        # augmented state z = (r, p, s), s = dp/dt constant over the step: dz/dt = M z
-        m = np.zeros((n + 2, n + 2))
-        m[:n, :n] = self._a
-        m[:n, n] = self._b
-        m[n, n + 1] = 1.0
-        e = expm(m * h)
-        # p(t) = p0 + s (t - t0), s = (p1 - p0) / h: r1 = E_rr r0 + (E_rp - E_rs / h) p0 + (E_rs / h) p1
-        slope = e[:n, n + 1] / h
-        entry = (e[:n, :n].copy(), e[:n, n] - slope, slope)
+        entry = creep_propagator(self._a, self._b, h)
         if len(self._propagators) >= _CACHE_SIZE:
             self._propagators.clear()
         self._propagators[h] = entry
@@ -177,6 +168,21 @@ class Creep:
         if not np.isfinite(p).all():
             raise SoftarmInputError(f"chamber pressures must be finite [Pa]; got {p[~np.isfinite(p)][0]}")
         return p
+
+
+def creep_propagator(a: np.ndarray, b: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Exact one-step propagator of dr/dt = A r + b p with p linear over a step of length h [s] (`creep_system`):
+    r1 = Phi r0 + Gamma_0 p0 + Gamma_1 p1; returns Phi (n, n), Gamma_0 (n,), Gamma_1 (n,)."""
+    n = b.size
+    # augmented state z = (r, p, s), s = dp/dt constant over the step: dz/dt = M z
+    m = np.zeros((n + 2, n + 2))
+    m[:n, :n] = a
+    m[:n, n] = b
+    m[n, n + 1] = 1.0
+    e = expm(m * h)
+    # p(t) = p0 + s (t - t0), s = (p1 - p0) / h: r1 = E_rr r0 + (E_rp - E_rs / h) p0 + (E_rs / h) p1
+    slope = e[:n, n + 1] / h
+    return e[:n, :n].copy(), e[:n, n] - slope, slope
 
 
 def chamber_stretch_history(effective: np.ndarray, spec: ArmSpec) -> np.ndarray:

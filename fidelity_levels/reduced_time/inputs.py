@@ -14,9 +14,8 @@ from collections import deque
 
 import numpy as np
 import torch
-from scipy.linalg import expm
 
-from softarm_fem.creep import creep_system
+from softarm_fem.creep import creep_propagator, creep_system
 from softarm_fem.spec import MaterialSpec
 from softarm_fem.spec_time import ActuationSpec
 
@@ -172,14 +171,8 @@ class TorchCreep:
         hit = self._cache.get(h)
         if hit is not None:
             return hit
-        n = len(self._g)
-        m = np.zeros((n + 2, n + 2))
-        m[:n, :n] = self._a
-        m[:n, n] = self._b
-        m[n, n + 1] = 1.0
-        e = expm(m * h)
-        slope = e[:n, n + 1] / h
-        entry = (e[:n, :n].tolist(), (e[:n, n] - slope).tolist(), slope.tolist())
+        phi, gamma0, gamma1 = creep_propagator(np.asarray(self._a), np.asarray(self._b), h)
+        entry = (phi.tolist(), gamma0.tolist(), gamma1.tolist())
         if len(self._cache) >= 256:
             self._cache.clear()
         self._cache[h] = entry

@@ -22,6 +22,14 @@ from training.mdp import ReachMDP, Tasks
 DEFAULT_DAMPING = 2e-3  # [m] lambda: a step per unit action moves the tip ~20 mm, so 2 mm damps only near-singular J
 
 
+def dls_actions(jacobian: torch.Tensor, error: torch.Tensor, damping: float) -> torch.Tensor:
+    """Damped least squares a = J^T (J J^T + lambda^2 I)^-1 e: actions (B, 6) from the Jacobian per unit action
+    (B, 3, 6) [m], the tip error (B, 3) [m] and lambda [m]."""
+    eye = torch.eye(3, dtype=jacobian.dtype, device=jacobian.device)
+    jt = jacobian.transpose(1, 2)
+    return (jt @ torch.linalg.solve(jacobian @ jt + damping**2 * eye, error[..., None]))[..., 0]
+
+
 @torch.inference_mode()
 def jacobian_rollout(
     model: TorchLevel, mdp: ReachMDP, tasks: Tasks, steps: int, damping: float = DEFAULT_DAMPING
@@ -37,12 +45,9 @@ def jacobian_rollout(
     """
     if not (isinstance(damping, (int, float)) and 0 < damping < math.inf):
         raise SoftarmInputError(f"damping = {damping!r} m must be a finite number > 0 m")
-    eye = torch.eye(3, dtype=mdp.dtype, device=mdp.device)
 
     def step(tip: torch.Tensor, targets: torch.Tensor, payloads: torch.Tensor, pressures: torch.Tensor) -> torch.Tensor:
         _, jac = level_tip_jacobian(model, pressures, payloads)
-        j = jac.to(mdp.dtype) * mdp.cfg.action_scale  # [m per unit action]
-        e = targets - tip
-        return (j.transpose(1, 2) @ torch.linalg.solve(j @ j.transpose(1, 2) + damping**2 * eye, e[..., None]))[..., 0]
+        return dls_actions(jac.to(mdp.dtype) * mdp.cfg.action_scale, targets - tip, damping)  # J per unit action
 
     return closed_loop_rollout(step, mdp, tasks, int(steps))

@@ -32,7 +32,7 @@ from softarm_fem import ArmSpec
 from softarm_fem.errors import SoftarmInputError
 from training.config import EnvConfig
 from training.mdp import ReachMDP
-from validation.studies.controllers import DEFAULT_DAMPING
+from validation.studies.controllers import DEFAULT_DAMPING, dls_actions
 
 TIME_CONTROLLERS = ("ik_open_loop", "jacobian_closed_loop", "rrl", "rl")
 """Controllers of the evaluation in time; `rrl` and `rl` need a policy directory."""
@@ -123,8 +123,6 @@ def _ik_open_loop(
 
 
 def _jacobian_loop(model: PCCModel, mdp: ReachMDP, damping: float) -> TimeController:
-    eye = torch.eye(3, dtype=mdp.dtype)
-
     @torch.inference_mode()
     def decide(
         measured: np.ndarray, target: np.ndarray, payload: float, commanded: np.ndarray, ik: np.ndarray
@@ -132,10 +130,8 @@ def _jacobian_loop(model: PCCModel, mdp: ReachMDP, damping: float) -> TimeContro
         p = torch.as_tensor(commanded, dtype=mdp.dtype).reshape(1, 6)
         m = torch.full((1,), payload, dtype=mdp.dtype)
         _, jac = level_tip_jacobian(model, p, m)
-        j = jac.to(mdp.dtype) * mdp.cfg.action_scale  # [m per unit action]
-        e = torch.as_tensor(target - measured, dtype=mdp.dtype).reshape(1, 3, 1)
-        # a = J^T (J J^T + lambda^2 I)^-1 e, as validation.studies.controllers.jacobian_rollout
-        a = (j.transpose(1, 2) @ torch.linalg.solve(j @ j.transpose(1, 2) + damping**2 * eye, e))[..., 0]
+        e = torch.as_tensor(target - measured, dtype=mdp.dtype).reshape(1, 3)
+        a = dls_actions(jac.to(mdp.dtype) * mdp.cfg.action_scale, e, damping)  # the static study's step law
         new, *_ = mdp.apply_action(p, a)
         return new[0].double().numpy()
 
