@@ -138,12 +138,12 @@ def test_a_reference_lagging_one_step_is_first_order(monkeypatch):  # ~20 s
     """The plant sets the reference to its value at the step's end, where generalized-alpha enforces the equations;
     the value at the step's start (one step late) gives an O(h) error, and the order case must see it."""
     real = fe_dynamics.ArmDynamics.advance
-    last: dict[int, np.ndarray] = {}
 
     def lagged(self, pressures, times):
+        # the last pressure set is kept on the plant itself (keyed by id(), a freed plant's id is reused by the next)
         p = np.asarray(pressures, dtype=float)
-        previous = last.get(id(self), self._pressures)
-        last[id(self)] = p[-1]
+        previous = getattr(self, "_lagged_last", self._pressures)
+        self._lagged_last = p[-1]
         return real(self, np.vstack([previous[None, :], p[:-1]]), times)
 
     monkeypatch.setattr(fe_dynamics.ArmDynamics, "advance", lagged)
