@@ -35,6 +35,12 @@ Activation = Literal[
 StdType = Literal["scalar", "log"]
 Schedule = Literal["adaptive", "fixed"]
 LoggerName = Literal["tensorboard", "wandb", "neptune"]
+Observation = Literal["paper", "extended"]
+"""``paper``: the paper's 13 values (tip, target - tip, payload, pressures); ``extended``: those, then the previous
+applied action (6), the measured tip velocity (3) and the time in the episode (1): 23 values (MDP in time only)."""
+OBSERVATIONS: tuple[str, ...] = get_args(Observation)
+OBS_DIMS = {"paper": 13, "extended": 23}
+"""Observation size of each observation set."""
 
 
 def _unit(unit: str) -> str:
@@ -88,6 +94,32 @@ class RewardConfig:
             _check_real(name, getattr(self, name), ge=0)
 
 
+def _check_range(name: str, value: Any, unit: str, *, gt: float | None = None, ge: float | None = None) -> None:
+    """Refuse anything but a pair (lo, hi) of finite numbers with lo <= hi and lo above the bound."""
+    if not (isinstance(value, (tuple, list)) and len(value) == 2):
+        raise SoftarmInputError(f"{name} = {value!r}{_unit(unit)} must be a pair (lo, hi)")
+    _check_real(f"{name}[0]", value[0], unit, gt=gt, ge=ge)
+    _check_real(f"{name}[1]", value[1], unit, ge=value[0])
+
+
+@dataclass(frozen=True)
+class RandomisationConfig:
+    """Domain randomisation of the MDP in time: each episode draws, per environment and uniformly in its range, the
+    arm's actuation time constant, a factor on its creep (Prony) moduli and its sensor noise, and the true payload
+    differs from the one the policy observes by up to `payload_error`."""
+
+    time_constant: tuple[float, float] = (0.03, 0.08)  # [s] first-order time constant of valve + tube
+    creep_scale: tuple[float, float] = (0.5, 1.5)  # [-] factor on every Prony modulus of the chamber law
+    noise: tuple[float, float] = (0.0, 0.4e-3)  # [m] standard deviation of the tip sensor's noise
+    payload_error: float = 0.02  # [kg] |true payload - observed payload| <= this (the true one stays >= 0)
+
+    def __post_init__(self) -> None:
+        _check_range("randomisation.time_constant", self.time_constant, "s", gt=0)
+        _check_range("randomisation.creep_scale", self.creep_scale, "", ge=0)
+        _check_range("randomisation.noise", self.noise, "m", ge=0)
+        _check_real("randomisation.payload_error", self.payload_error, "kg", ge=0)
+
+
 @dataclass(frozen=True)
 class EnvConfig:
     """The reaching MDP (paper section 4.1), shared by every environment in `training`."""
@@ -111,6 +143,14 @@ class EnvConfig:
     # the millimetres learnt, and runs the reduced level ~1.7x faster than float64 (1.4e5 vs 8e4 env steps/s)
     state_dtype: StateDtype = "float32"
     reward: RewardConfig = field(default_factory=RewardConfig)
+    # [s] the MDP in time: one step holds the command for this period on a plant in time (the dynamic reduced
+    # model); None: the static MDP (every step a new equilibrium), whose policies run at any control rate
+    control_period: float | None = None
+    observation: Observation = "paper"  # "paper" (13) or "extended" (23, in time only); see `Observation`
+    # in time only: the target moves during the episode, along the plant's static tips of pressures going linearly
+    # from one random in-bound set to another (so every instant's target is reachable)
+    moving_target: bool = False
+    randomisation: RandomisationConfig | None = None  # in time only: domain randomisation (None: the nominal arm)
 
     def __post_init__(self) -> None:
         """Raise `SoftarmInputError` naming the bad field, its value, unit and the valid range."""
@@ -136,6 +176,35 @@ class EnvConfig:
         _check_choice("state_dtype", self.state_dtype, StateDtype)
         if not isinstance(self.reward, RewardConfig):
             raise SoftarmInputError(f"reward = {self.reward!r} must be a RewardConfig")
+        if self.control_period is not None:
+            _check_real("control_period", self.control_period, "s", gt=0)
+        _check_choice("observation", self.observation, Observation)
+        if not isinstance(self.moving_target, bool):
+            raise SoftarmInputError(f"moving_target = {self.moving_target!r} must be True or False")
+        if self.randomisation is not None and not isinstance(self.randomisation, RandomisationConfig):
+            raise SoftarmInputError(f"randomisation = {self.randomisation!r} must be a RandomisationConfig or None")
+        if self.control_period is None:
+            timed = {
+                "observation": self.observation != "paper",
+                "moving_target": self.moving_target,
+                "randomisation": self.randomisation is not None,
+            }
+            bad = [name for name, on in timed.items() if on]
+            if bad:
+                raise SoftarmInputError(
+                    f"{', '.join(bad)} need the MDP in time (a control_period in s, set by a level in time such as "
+                    "reduced_time); the static MDP has the paper's observation and fixed targets only"
+                )
+
+    @property
+    def obs_dim(self) -> int:
+        """Observation size [-] (13 for the paper's set, 23 extended)."""
+        return OBS_DIMS[self.observation]
+
+    @property
+    def in_time(self) -> bool:
+        """True for the MDP in time (a control period is set)."""
+        return self.control_period is not None
 
 
 @dataclass(frozen=True)
@@ -227,7 +296,11 @@ class TrainConfig:
     actor_output_init_scale: float | None = (
         0.01  # [-] rescale the actor's last layer at start (residual ~ 0); None: keep
     )
-    eval_interval: int = 5  # [iterations] held-out evaluation period
+    eval_interval: int = 5  # [iterations] held-out evaluation period (with eval_ratio: the longest one)
+    # [-] None: evaluate every eval_interval iterations. r > 1: geometrically spaced evaluations, each at
+    # max(previous + 1, ceil(previous * r)) iterations (at most eval_interval apart), so a threshold's first crossing
+    # is bracketed within a factor r of its step count (1.1: within 10 %)
+    eval_ratio: float | None = None
     eval_targets_per_payload: int = 64  # [-] held-out targets per payload
     eval_payloads: tuple[float, ...] = (0.0, 0.1, 0.2, 0.3)  # [kg] held-out payloads (within env.payload_range)
     eval_seed: int = 12345  # [-] seed of the held-out set; shared by all runs so that they are comparable
@@ -239,6 +312,8 @@ class TrainConfig:
         if self.actor_output_init_scale is not None:
             _check_real("actor_output_init_scale", self.actor_output_init_scale, ge=0)
         _check_int("eval_interval", self.eval_interval, 1, "iterations")
+        if self.eval_ratio is not None:
+            _check_real("eval_ratio", self.eval_ratio, gt=1)
         _check_int("eval_targets_per_payload", self.eval_targets_per_payload, 1)
         _check_int("eval_seed", self.eval_seed)
         if not (isinstance(self.eval_payloads, (tuple, list)) and self.eval_payloads):
@@ -261,6 +336,13 @@ class TrainConfig:
         """PPO iterations needed to spend at least `total_env_steps`."""
         return max(1, -(-self.total_env_steps // self.steps_per_iteration))
 
+    def next_evaluation(self, done: int) -> int:
+        """The iteration count of the held-out evaluation after `done` iterations (capped at `num_iterations`)."""
+        step = self.eval_interval
+        if self.eval_ratio is not None:
+            step = min(step, max(1, math.ceil(done * self.eval_ratio) - done))
+        return min(done + step, self.num_iterations)
+
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-serialisable dict of every field (tuples become lists)."""
         return dataclasses.asdict(self)
@@ -277,6 +359,8 @@ def config_from_dict(data: dict[str, Any]) -> TrainConfig:
 
     env = dict(data["env"])
     env["reward"] = build(RewardConfig, env["reward"])
+    if env.get("randomisation") is not None:
+        env["randomisation"] = build(RandomisationConfig, env["randomisation"])
     return TrainConfig(
         env=build(EnvConfig, env),
         actor=build(ModelConfig, data["actor"]),

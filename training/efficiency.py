@@ -42,6 +42,35 @@ def first_crossings(
     return out
 
 
+def crossing_intervals(
+    curve: Sequence[dict[str, Any]], thresholds_mm: Sequence[float] = THRESHOLDS_MM, column: str = "env_steps"
+) -> dict[str, list[Any] | None]:
+    """Where each threshold's first crossing lies: ``[lo, hi]`` with hi the `column` of the first row at or below it
+    and lo that of the row before (the last evaluation above it; equal to hi when the first row is already below).
+
+    Returns:
+        ``{threshold_key(t): [lo, hi] or None}``: None where the curve never reaches ``t``.
+    """
+    out: dict[str, list[Any] | None] = {}
+    for t in thresholds_mm:
+        i = next((i for i, row in enumerate(curve) if row["mae_mm"] <= t), None)
+        out[threshold_key(t)] = None if i is None else [curve[max(i - 1, 0)][column], curve[i][column]]
+    return out
+
+
+def ratio_interval(rrl: Sequence[Sequence[float] | None], rl: Sequence[Sequence[float] | None]) -> list[float] | None:
+    """The range of mean RRL steps / mean RL steps that the runs' crossing intervals allow: ``[mean(rrl lo) /
+    mean(rl hi), mean(rrl hi) / mean(rl lo)]``, or None unless every run of both got there (and the RL means are
+    positive)."""
+    if not rrl or not rl or any(i is None for i in (*rrl, *rl)):
+        return None
+    lo = [statistics.fmean(i[0] for i in runs if i is not None) for runs in (rrl, rl)]
+    hi = [statistics.fmean(i[1] for i in runs if i is not None) for runs in (rrl, rl)]
+    if lo[1] <= 0 or hi[1] <= 0:
+        return None
+    return [lo[0] / hi[1], hi[0] / lo[1]]
+
+
 def steps_ratio_rrl_over_rl(rrl_steps: Sequence[float | None], rl_steps: Sequence[float | None]) -> float | None:
     """Mean RRL env steps over mean RL env steps to one threshold (below 1: RRL needs fewer steps).
 

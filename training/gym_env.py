@@ -3,7 +3,8 @@
 Registered as ``softarm/SoftArmReach-v0`` (see `training.__init__`), so other libraries (Stable-Baselines3, ...)
 can ``gymnasium.make`` it. It runs exactly the MDP of `SoftArmVecEnv` (`training.mdp.ReachMDP`), one episode at a
 time: ``terminated`` is always False (reaching has no terminal state) and ``truncated`` is True after
-``cfg.episode_length`` steps.
+``cfg.episode_length`` steps. On a level in time (``reduced_time``, with ``cfg.control_period`` its period) it runs
+the MDP in time of `training.time_env` on a batch of one arm.
 """
 
 from __future__ import annotations
@@ -17,13 +18,15 @@ from gymnasium import spaces
 
 from fidelity_levels.registry import make_level
 from training.config import EnvConfig
-from training.mdp import ACTION_DIM, OBS_DIM, ReachMDP, Tasks, TorchPrior, torch_plant
+from training.mdp import ACTION_DIM, ReachMDP, Tasks, TorchPrior, torch_plant
+from training.time_env import TimeEpisodes, time_mdp
 
 
 class SoftArmReachEnv(gym.Env):
     """Move the tip of a soft arm to a reachable target by changing chamber pressures.
 
-    Observation (13,) float32 and action (6,) float32 in [-1, 1] as in `training.mdp`. The reward is
+    Observation (``cfg.obs_dim``,) float32 (13, or 23 extended) and action (6,) float32 in [-1, 1] as in
+    `training.mdp`. The reward is
     `training.reward.reaching_reward`; ``info`` carries the tip error [m], the reward terms and whether a pressure
     hit its bound.
 
@@ -59,8 +62,13 @@ class SoftArmReachEnv(gym.Env):
         self.arm = level.spec if spec is None else spec
         self.cfg = EnvConfig() if cfg is None else cfg
         self.render_mode = render_mode
-        self.mdp = ReachMDP(self.arm, self.cfg, torch_plant(level), prior, "cpu", torch.float64)
-        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(OBS_DIM,), dtype=np.float32)
+        self._episodes: TimeEpisodes | None = None
+        if self.cfg.in_time:
+            self.mdp = time_mdp(level, self.cfg, self.arm, prior, "cpu", torch.float64)
+            self._episodes = TimeEpisodes(level, self.mdp)
+        else:
+            self.mdp = ReachMDP(self.arm, self.cfg, torch_plant(level), prior, "cpu", torch.float64)
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(self.cfg.obs_dim,), dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(ACTION_DIM,), dtype=np.float32)
         self._generator = torch.Generator(device="cpu")
         self._t = 0
@@ -72,6 +80,8 @@ class SoftArmReachEnv(gym.Env):
         self.error: torch.Tensor | None = None
 
     def _obs(self) -> np.ndarray:
+        if self._episodes is not None:
+            return self._episodes.observe()[0].numpy()
         assert self.tip is not None and self.targets is not None and self.payloads is not None
         assert self.pressures is not None  # all set together by reset()
         return self.mdp.observe(self.tip, self.targets, self.payloads, self.pressures)[0].numpy()
@@ -100,6 +110,14 @@ class SoftArmReachEnv(gym.Env):
             if "payload" in options:
                 payload = torch.full((1,), float(options["payload"]), dtype=torch.float64)
             tasks = self.mdp.sample_tasks(1, self._generator, payloads=payload)
+        self._t = 0
+        if self._episodes is not None:  # in time: the arm at rest at the start pressures, the sensor seeded with it
+            ep = self._episodes
+            ep.start(tasks, self._generator, self._generator)
+            self.targets, self.payloads, self.pressures, self.tip, self.error = (
+                ep.targets, ep.payloads, ep.pressures, ep.tip, ep.error
+            )  # fmt: skip
+            return self._obs(), {"error": float(self.error[0])}
         self.targets, self.payloads, self.pressures = tasks.targets, tasks.payloads, tasks.start_pressures
         self.tip = self.mdp.plant(self.pressures, self.payloads).to(torch.float64)
         self.error = torch.linalg.vector_norm(self.targets - self.tip, dim=-1)
@@ -112,10 +130,15 @@ class SoftArmReachEnv(gym.Env):
             raise RuntimeError("call reset() before step()")
         assert self.payloads is not None and self.pressures is not None and self.error is not None  # set with targets
         a = torch.as_tensor(np.asarray(action, dtype=np.float64).reshape(1, ACTION_DIM))
-        self.pressures, applied, action_clipped, pressure_clipped = self.mdp.apply_action(self.pressures, a)
-        self.tip = self.mdp.plant(self.pressures, self.payloads).to(torch.float64)
-        reward, terms = self.mdp.reward(self.tip, self.targets, self.error, applied)
-        self.error = torch.linalg.vector_norm(self.targets - self.tip, dim=-1)
+        if self._episodes is not None:
+            ep = self._episodes
+            reward, terms, action_clipped, pressure_clipped = ep.step(a)
+            self.targets, self.pressures, self.tip, self.error = ep.targets, ep.pressures, ep.tip, ep.error
+        else:
+            self.pressures, applied, action_clipped, pressure_clipped = self.mdp.apply_action(self.pressures, a)
+            self.tip = self.mdp.plant(self.pressures, self.payloads).to(torch.float64)
+            reward, terms = self.mdp.reward(self.tip, self.targets, self.error, applied)
+            self.error = torch.linalg.vector_norm(self.targets - self.tip, dim=-1)
         self._t += 1
         truncated = self._t >= self.cfg.episode_length
         info = {

@@ -1,7 +1,11 @@
 """The reaching MDP (paper section 4.1) as pure tensor functions over any fidelity level.
 
 State (13), normalised: tip position / arm rest length (3), (target - tip) / error scale (3), payload / payload
-scale (1), the six chamber pressures mapped from their bounds to [-1, 1] (6). Action (6) in [-1, 1]: a pressure
+scale (1), the six chamber pressures mapped from their bounds to [-1, 1] (6). The MDP in time (``control_period``
+set; `training.time_env`) may extend it (``observation="extended"``, 23) with the previous applied action (6), the
+measured tip's displacement over the last control period / error scale (3) and the fraction of the episode gone
+(1), and may move the target: a task then carries a pressure path, and the target at episode fraction s is the
+plant's tip at the pressures s of the way along it. Action (6) in [-1, 1]: a pressure
 change of ``action * action_scale`` per chamber, the result clipped to the pressure bounds. An episode starts
 from the PCC inverse-kinematics pressures for its target (prior ``ik``, RRL) or from a random in-bound guess
 (prior ``none``, RL), and targets are the tips of random in-bound pressures through the plant, so every target is
@@ -14,6 +18,7 @@ them run exactly the same MDP.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -25,7 +30,7 @@ from training.config import EnvConfig
 from training.reward import reaching_reward
 
 OBS_DIM = 13
-"""Observation size: tip (3), target - tip (3), payload (1), pressures (6)."""
+"""Observation size of the paper's set: tip (3), target - tip (3), payload (1), pressures (6)."""
 ACTION_DIM = 6
 """Action size: one pressure change per chamber (segment 1 chambers 1..3, segment 2 chambers 1..3)."""
 
@@ -90,17 +95,54 @@ class Tasks:
     """A batch of reaching tasks: where to go, with what load, and where each episode starts.
 
     Attributes:
-        targets: Target tip positions [m]. Shape: (batch, 3).
+        targets: Target tip positions at the episode start [m]. Shape: (batch, 3).
         payloads: Tip payloads [kg]. Shape: (batch,).
         start_pressures: Chamber pressures at the start of the episode [Pa]. Shape: (batch, 6).
+        target_path: For a moving target: the pressures whose plant tips are the targets at the episode's start and
+            end (the target in between: the tip of the pressures that far along the straight line) [Pa]. Shape:
+            (batch, 2, 6). None: a fixed target.
     """
 
     targets: torch.Tensor
     payloads: torch.Tensor
     start_pressures: torch.Tensor
+    target_path: torch.Tensor | None = None
 
     def __len__(self) -> int:
         return int(self.targets.shape[0])
+
+    def subset(self, idx: torch.Tensor) -> Tasks:
+        """The tasks at `idx`."""
+        path = None if self.target_path is None else self.target_path[idx]
+        return Tasks(self.targets[idx], self.payloads[idx], self.start_pressures[idx], path)
+
+    def to(self, device: torch.device | str, dtype: torch.dtype) -> Tasks:
+        """These tasks on `device` in `dtype`."""
+        path = None if self.target_path is None else self.target_path.to(device, dtype)
+        targets, payloads, start = (t.to(device, dtype) for t in (self.targets, self.payloads, self.start_pressures))
+        return Tasks(targets, payloads, start, path)
+
+
+@dataclass(frozen=True)
+class TimeObservation:
+    """What the extended observation adds in time (`EnvConfig.observation == "extended"`).
+
+    Attributes:
+        previous_action: The last applied (clipped) action, zero at the episode start [-]. Shape: (batch, 6).
+        displacement: Measured tip now minus the measured tip one control period ago, zero at the start [m].
+            Shape: (batch, 3).
+        elapsed: Control steps taken / episode length [-]. Shape: (batch,).
+    """
+
+    previous_action: torch.Tensor
+    displacement: torch.Tensor
+    elapsed: torch.Tensor
+
+    @classmethod
+    def start(cls, tip: torch.Tensor) -> TimeObservation:
+        """At the episode start: no previous action, no motion, no time gone."""
+        zeros = torch.zeros(tip.shape[0], dtype=tip.dtype, device=tip.device)
+        return cls(tip.new_zeros((tip.shape[0], ACTION_DIM)), torch.zeros_like(tip), zeros)
 
 
 class ReachMDP:
@@ -141,31 +183,60 @@ class ReachMDP:
 
     # ------------------------------------------------------------------------------------------------ state
     def observe(
-        self, tip: torch.Tensor, targets: torch.Tensor, payloads: torch.Tensor, pressures: torch.Tensor
+        self,
+        tip: torch.Tensor,
+        targets: torch.Tensor,
+        payloads: torch.Tensor,
+        pressures: torch.Tensor,
+        timing: TimeObservation | None = None,
     ) -> torch.Tensor:
         """The normalised state.
 
         Args:
-            tip: Tip positions [m]. Shape: (batch, 3).
+            tip: Tip positions (measured, in time) [m]. Shape: (batch, 3).
             targets: Targets [m]. Shape: (batch, 3).
             payloads: Payloads [kg]. Shape: (batch,).
-            pressures: Chamber pressures [Pa]. Shape: (batch, 6).
+            pressures: Chamber pressures (commanded, in time) [Pa]. Shape: (batch, 6).
+            timing: The extended observation's values; needed for ``observation == "extended"``, else ignored.
 
         Returns:
-            Observations. Shape: (batch, 13), float32.
+            Observations. Shape: (batch, ``cfg.obs_dim``), float32.
+
+        Raises:
+            ValueError: the extended observation without `timing`.
         """
         span = self.upper - self.lower
         p_norm = torch.where(span > 0, 2.0 * (pressures - self.lower) / span.clamp_min(1e-12) - 1.0, 0.0)
-        obs = torch.cat(
-            [
-                tip / self.tip_scale,
-                (targets - tip) / self.cfg.error_scale,
-                (payloads / self.cfg.payload_scale).unsqueeze(-1),
-                p_norm,
-            ],
-            dim=-1,
-        )
-        return obs.to(torch.float32)
+        parts = [
+            tip / self.tip_scale,
+            (targets - tip) / self.cfg.error_scale,
+            (payloads / self.cfg.payload_scale).unsqueeze(-1),
+            p_norm,
+        ]
+        if self.cfg.observation == "extended":
+            if timing is None:
+                raise ValueError("the extended observation needs the previous action, tip motion and time (timing)")
+            parts += [
+                timing.previous_action.to(tip.dtype),
+                timing.displacement.to(tip.dtype) / self.cfg.error_scale,
+                timing.elapsed.to(tip.dtype).unsqueeze(-1),
+            ]
+        return torch.cat(parts, dim=-1).to(torch.float32)
+
+    def targets_at(self, tasks: Tasks, fraction: float, payloads: torch.Tensor | None = None) -> torch.Tensor:
+        """The tasks' targets [m] (batch, 3) at `fraction` (0..1) of the episode (fixed targets: as they are).
+
+        Args:
+            tasks: The tasks.
+            fraction: Control steps taken / episode length.
+            payloads: The payloads the path is solved at [kg] (batch,); default the tasks' own (in a randomised
+                MDP the true ones, so that every target is reachable by the arm that is really there).
+        """
+        if tasks.target_path is None:
+            return tasks.targets
+        m = tasks.payloads if payloads is None else payloads
+        p = torch.lerp(tasks.target_path[:, 0], tasks.target_path[:, 1], float(fraction))
+        return self.plant(p, m).to(self.dtype)
 
     def apply_action(
         self, pressures: torch.Tensor, actions: torch.Tensor
@@ -225,8 +296,11 @@ class ReachMDP:
             payloads: Payloads [kg], shape (n,); sampled from ``cfg.payload_range`` when omitted.
         """
         m = self.random_payloads(n, generator) if payloads is None else payloads.to(self.device, self.dtype)
-        targets = self.plant(self.random_pressures(n, generator), m).to(self.dtype)
-        return Tasks(targets=targets, payloads=m, start_pressures=self.start_pressures(targets, m, generator))
+        p0 = self.random_pressures(n, generator)
+        path = torch.stack([p0, self.random_pressures(n, generator)], 1) if self.cfg.moving_target else None
+        targets = self.plant(p0, m).to(self.dtype)
+        start = self.start_pressures(targets, m, generator)
+        return Tasks(targets=targets, payloads=m, start_pressures=start, target_path=path)
 
     def tasks_for(
         self, targets: torch.Tensor, payloads: torch.Tensor, generator: torch.Generator | None = None
@@ -246,3 +320,61 @@ class ReachMDP:
         return Tasks(
             targets=targets, payloads=payloads, start_pressures=self.start_pressures(targets, payloads, generator)
         )
+
+
+class TaskPool:
+    """Ready reachable tasks for resets: solving IK costs a roughly fixed ~0.1 s per batched call, far too much to pay
+    at every step for the few environments that reset, so ``cfg.task_pool_size`` tasks are kept, of which
+    ``cfg.task_pool_refresh`` are replaced (cyclically) every time `refresh` is called. Random starts (prior
+    ``none``) are drawn fresh at every draw. ``task_pool_size == 0``: every draw solves fresh tasks.
+
+    Args:
+        mdp: The MDP whose tasks these are.
+        generator: The random source of the first tasks.
+    """
+
+    def __init__(self, mdp: ReachMDP, generator: torch.Generator) -> None:
+        self.mdp = mdp
+        size = mdp.cfg.task_pool_size
+        self.tasks: Tasks | None = mdp.sample_tasks(size, generator) if size > 0 else None
+        self.cursor = 0
+
+    def draw(self, n: int, generator: torch.Generator) -> Tasks:
+        """`n` tasks: from the pool (start pressures re-drawn for prior ``none``), or freshly solved."""
+        if self.tasks is None:
+            return self.mdp.sample_tasks(n, generator)
+        idx = torch.randint(len(self.tasks), (n,), generator=generator, device=generator.device).to(self.mdp.device)
+        tasks = self.tasks.subset(idx)
+        if self.mdp.cfg.prior == "none":
+            tasks = dataclasses.replace(tasks, start_pressures=self.mdp.random_pressures(n, generator))
+        return tasks
+
+    def refresh(self, generator: torch.Generator) -> None:
+        """Replace the next ``task_pool_refresh`` pool entries (cyclically) by fresh tasks."""
+        k = self.mdp.cfg.task_pool_refresh
+        if self.tasks is None or k == 0:
+            return
+        size = len(self.tasks)
+        idx = (self.cursor + torch.arange(k, device=self.mdp.device)) % size
+        fresh = self.mdp.sample_tasks(k, generator)
+        for name in ("targets", "payloads", "start_pressures", "target_path"):
+            old = getattr(self.tasks, name)
+            if old is not None:
+                old[idx] = getattr(fresh, name)
+        self.cursor = (self.cursor + k) % size
+
+    def state_dict(self) -> dict[str, Any]:
+        """The pool's tensors and cursor (tensors and ints only)."""
+        state: dict[str, Any] = {"cursor": self.cursor}
+        if self.tasks is not None:
+            names = ("targets", "payloads", "start_pressures", "target_path")
+            state["pool"] = {k: getattr(self.tasks, k).clone() for k in names if getattr(self.tasks, k) is not None}
+        return state
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore a `state_dict` of a pool of the same config."""
+        self.cursor = int(state["cursor"])
+        if "pool" in state:
+            pool = state["pool"]
+            tasks = Tasks(pool["targets"], pool["payloads"], pool["start_pressures"], pool.get("target_path"))
+            self.tasks = tasks.to(self.mdp.device, self.mdp.dtype)

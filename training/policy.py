@@ -9,7 +9,7 @@ A policy directory (written by `training.runner.train`) holds::
     model_latest.pt      the checkpoint of the last evaluation, with the state a resume continues from (as are the
                          model_{it}.pt of each evaluation); their SHA-256 and the curve in train_state.json
                          (see `training.checkpoint`)
-    policy.onnx          the deterministic actor, observations (batch, 13) -> actions (batch, 6)
+    policy.onnx          the deterministic actor, observations (batch, 13 or 23) -> actions (batch, 6)
     learning_curve.csv   env steps, wall seconds, held-out MAE [mm] (and .json)
     events.out.tfevents* TensorBoard logs from rsl-rl
 
@@ -48,12 +48,12 @@ def build_actor(cfg: TrainConfig, device: torch.device | str = "cpu") -> torch.n
     from rsl_rl.utils import resolve_class
 
     actor_class, actor_cfg = resolve_class(to_rsl_rl_dict(cfg)["actor"])
-    obs = TensorDict({"policy": torch.zeros(1, OBS_DIM)}, batch_size=[1])
+    obs = TensorDict({"policy": torch.zeros(1, cfg.env.obs_dim)}, batch_size=[1])
     return actor_class(obs, {"actor": ["policy"]}, "actor", ACTION_DIM, **actor_cfg).to(device)
 
 
 def actor_fn(actor: torch.nn.Module) -> Any:
-    """``f(obs (B, 13)) -> actions (B, 6)``: the actor's deterministic output (the Gaussian mean)."""
+    """``f(obs (B, obs_dim)) -> actions (B, 6)``: the actor's deterministic output (the Gaussian mean)."""
 
     def f(obs: torch.Tensor) -> torch.Tensor:
         return actor(TensorDict({"policy": obs}, batch_size=[obs.shape[0]]))
@@ -93,10 +93,17 @@ class TrainedPolicy:
 
     @torch.inference_mode()
     def __call__(self, obs: torch.Tensor) -> torch.Tensor:
-        """Deterministic actions (B, 6) for observations (B, 13) (on any device; returned on the input's)."""
+        """Deterministic actions (B, 6) for observations (B, obs_dim) (on any device; returned on the input's)."""
         return actor_fn(self.actor)(obs.to(self.device, torch.float32)).to(obs.device)
 
-    def mdp(self, level: Any, spec: Any, prior: TorchPrior | None = None, device: str = "cpu") -> ReachMDP:
+    def mdp(
+        self,
+        level: Any,
+        spec: Any,
+        prior: TorchPrior | None = None,
+        device: str = "cpu",
+        control_period: float | None = None,
+    ) -> ReachMDP:
         """The training MDP (observation builder, action law, reward) with `level` as the plant.
 
         Args:
@@ -104,9 +111,41 @@ class TrainedPolicy:
             spec: The arm (must be the one the policy was trained for).
             prior: IK prior override; defaults to PCC IK when the policy's prior is ``ik``.
             device: Torch device of the MDP's tensors.
+            control_period: The control period [s] of the loop the policy will run in; None: a static evaluation
+                (every step a new equilibrium).
+
+        Raises:
+            SoftarmInputError: another arm, or a loop the policy was not trained for (`check_loop`).
         """
         check_arm(self.meta, spec, self.directory)
+        self.check_loop(control_period)
         return ReachMDP(spec, self.config.env, torch_plant(level), prior, device)
+
+    def check_loop(self, control_period: float | None) -> None:
+        """Refuse to run this policy in a loop it was not trained for.
+
+        A policy trained in time (``config.env.control_period`` set) runs only at that period, since its actions
+        are pressure changes per period; one with the extended observation (previous action, tip motion, time)
+        only in time. A static policy runs statically or at any period.
+
+        Raises:
+            SoftarmInputError: naming the policy, what it was trained for and what was asked.
+        """
+        env = self.config.env
+        if control_period is None and env.observation != "paper":
+            raise SoftarmInputError(
+                f"policy {self.directory} observes {env.obs_dim} values ({env.observation!r}: with the previous "
+                "action, the tip's motion and the time in the episode), which only a loop in time has; evaluate it "
+                "in time (softarm evaluate --time)"
+            )
+        if control_period is None or env.control_period is None:
+            return
+        if abs(control_period - env.control_period) > 1e-9 * env.control_period:
+            raise SoftarmInputError(
+                f"policy {self.directory} was trained in time at a control period of {env.control_period:g} s "
+                f"({1 / env.control_period:g} Hz); this loop runs every {control_period:g} s "
+                f"({1 / control_period:g} Hz): evaluate it at {1 / env.control_period:g} Hz"
+            )
 
     def rollout(self, mdp: ReachMDP, tasks: Tasks, steps: int | None = None) -> RolloutResult:
         """One deterministic episode per task on ``mdp.plant`` (see `training.evaluation.rollout`)."""
@@ -168,11 +207,12 @@ def load_policy(directory: str | Path, spec: Any, device: str = "cpu") -> Traine
     return TrainedPolicy(directory, cfg, meta, actor)
 
 
-def export_onnx(actor: torch.nn.Module, path: str | Path) -> Path:
+def export_onnx(actor: torch.nn.Module, path: str | Path, obs_dim: int = OBS_DIM) -> Path:
     """Export the deterministic actor to ONNX with a dynamic batch dimension.
 
     rsl-rl's own `OnPolicyRunner.export_policy_to_onnx` traces a fixed batch of one; this uses the same
-    export module (`MLPModel.as_onnx`) with input ``obs`` (batch, 13) and output ``actions`` (batch, 6).
+    export module (`MLPModel.as_onnx`) with input ``obs`` (batch, obs_dim: 13, or 23 extended) and output
+    ``actions`` (batch, 6).
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -182,7 +222,7 @@ def export_onnx(actor: torch.nn.Module, path: str | Path) -> Path:
     tmp = path.with_name(f".{path.name}.tmp")
     torch.onnx.export(
         module,
-        (torch.zeros(1, OBS_DIM),),
+        (torch.zeros(1, obs_dim),),
         str(tmp),
         export_params=True,
         opset_version=18,
@@ -196,7 +236,7 @@ def export_onnx(actor: torch.nn.Module, path: str | Path) -> Path:
 
 
 def onnx_max_abs_diff(actor: torch.nn.Module, path: str | Path, obs: torch.Tensor) -> float:
-    """Largest |ONNX - torch| action difference over a batch of observations (B, 13), run with onnxruntime."""
+    """Largest |ONNX - torch| action difference over a batch of observations (B, obs_dim), run with onnxruntime."""
     try:
         import onnxruntime as ort
     except ImportError as err:  # pragma: no cover - listed in the project's dependencies

@@ -42,11 +42,15 @@ from training.checkpoint import (
     write_train_state,
 )
 from training.config import TrainConfig, config_from_dict, to_rsl_rl_dict
-from training.efficiency import THRESHOLDS_MM, first_crossings, threshold_key
-from training.evaluation import held_out_tasks, rollout
+from training.efficiency import THRESHOLDS_MM, crossing_intervals, first_crossings, threshold_key
+from training.evaluation import held_out_tasks
 from training.mdp import Tasks, TorchPrior
 from training.policy import POLICY_ARTIFACT, TRAINING_RUN, actor_fn, check_arm, export_onnx, onnx_max_abs_diff
+from training.time_env import SoftArmTimeVecEnv
 from training.vec_env import SoftArmVecEnv
+
+TrainEnv = SoftArmVecEnv | SoftArmTimeVecEnv
+"""The environments `train` runs: the static MDP, or the MDP in time."""
 
 ONNX_TOLERANCE = 1e-4
 """Largest |ONNX - torch| action difference accepted by the export check [-]."""
@@ -72,6 +76,8 @@ class TrainResult:
         initial_mae_mm: Held-out MAE of the untrained policy after a full episode [mm].
         final_mae_mm: Held-out MAE of the final policy [mm].
         steps_to_mm: First env step count at which the held-out MAE was <= each threshold (None if never).
+        steps_to_mm_interval: [last evaluated step count above, first at or below] each threshold: where the
+            crossing lies (None if never).
         wall_s_to_mm: The same in wall seconds [s].
         checkpoint: The final rsl-rl checkpoint.
         onnx: The ONNX export of the final actor.
@@ -90,6 +96,7 @@ class TrainResult:
     initial_mae_mm: float
     final_mae_mm: float
     steps_to_mm: dict[str, int | None]
+    steps_to_mm_interval: dict[str, list[int] | None]
     wall_s_to_mm: dict[str, float | None]
     checkpoint: Path
     onnx: Path
@@ -107,6 +114,9 @@ class TrainResult:
             "wall_s": self.wall_s,
             "final_mae_mm": self.final_mae_mm,
             "steps_to_mm": {threshold_key(t): self.steps_to_mm[threshold_key(t)] for t in THRESHOLDS_MM},
+            "steps_to_mm_interval": {
+                threshold_key(t): self.steps_to_mm_interval[threshold_key(t)] for t in THRESHOLDS_MM
+            },
             "checkpoint": str(self.checkpoint),
             "onnx": str(self.onnx),
         }
@@ -138,6 +148,29 @@ def level_artifact(level: Any) -> dict[str, Any] | None:
     if not isinstance(meta, dict) or "metadata_sha256" not in meta:
         return None
     return {"kind": str(getattr(level, "name", "?")), "sha256": meta["metadata_sha256"]}
+
+
+def level_name_of(level: Any) -> str:
+    """The name a level is recorded under (``pcc``, ``reduced``, ``reduced_time``, ...)."""
+    return str(getattr(level, "name", type(level).__name__))
+
+
+def make_env(level: Any, cfg: TrainConfig, spec: Any, prior: TorchPrior | None, device: str) -> TrainEnv:
+    """The training environments for `level`: in time for a level in time (``cfg.env.control_period`` must then be
+    its control period), else static.
+
+    Raises:
+        SoftarmInputError: a level in time with the static MDP, or the MDP in time on a static level.
+    """
+    in_time = hasattr(level, "control_period") and hasattr(level, "step")
+    if in_time != cfg.env.in_time:
+        what = "is in time" if in_time else "is static"
+        raise SoftarmInputError(
+            f"level {level_name_of(level)!r} {what}, but EnvConfig.control_period = {cfg.env.control_period}: "
+            "a level in time trains with its control period, a static level with control_period None"
+        )
+    make = SoftArmTimeVecEnv if in_time else SoftArmVecEnv
+    return make(level, cfg.env, spec=spec, prior=prior, device=device, seed=cfg.seed)
 
 
 def _check_stop_at_mm(stop_at_mm: float | None) -> None:
@@ -200,7 +233,7 @@ def _run_record(spec: Any, level: Any, level_name: str, cfg: TrainConfig, device
 
 
 # ---------------------------------------------------------------------------------------------------- the runner
-def _build_runner(env: SoftArmVecEnv, cfg: TrainConfig, directory: Path, device: str, log: IO[str]) -> Any:
+def _build_runner(env: TrainEnv, cfg: TrainConfig, directory: Path, device: str, log: IO[str]) -> Any:
     """A real rsl-rl `OnPolicyRunner` on `env`, logging to `directory` (its console output goes to `log`)."""
     from rsl_rl.runners import OnPolicyRunner
 
@@ -221,16 +254,16 @@ def _shrink_actor_output(runner: Any, scale: float | None) -> None:
         last.bias.mul_(scale)
 
 
-def _evaluate(runner: Any, env: SoftArmVecEnv, tasks: Tasks) -> tuple[float, float, float]:
+def _evaluate(runner: Any, env: TrainEnv, tasks: Tasks) -> tuple[float, float, float]:
     """Held-out (final MAE [mm], start MAE [mm], fraction within 5 mm) of the runner's deterministic policy."""
     runner.alg.eval_mode()
-    result = rollout(actor_fn(runner.alg.get_policy()), env.mdp, tasks)
+    result = env.rollout(actor_fn(runner.alg.get_policy()), tasks)
     runner.alg.train_mode()
     within = float((result.final_errors < WITHIN_M).float().mean())
     return result.mae_mm, result.start_mae_mm, within
 
 
-def _restore(runner: Any, env: SoftArmVecEnv, point: ResumePoint) -> RunState:
+def _restore(runner: Any, env: TrainEnv, point: ResumePoint) -> RunState:
     """Put the runner, the environments and the random states back as they were at `point`."""
     # the checkpoint was saved after the +1 of `_learn`, so it already holds the next iteration's number
     infos = restore_checkpoint(runner, point.state)
@@ -240,7 +273,7 @@ def _restore(runner: Any, env: SoftArmVecEnv, point: ResumePoint) -> RunState:
     return point.run
 
 
-def _start(runner: Any, env: SoftArmVecEnv, tasks: Tasks, progress: ProgressFn | None) -> RunState:
+def _start(runner: Any, env: TrainEnv, tasks: Tasks, progress: ProgressFn | None) -> RunState:
     """The run's first curve row: the untrained policy on the held-out set."""
     initial_mae, start_mae, within = _evaluate(runner, env, tasks)
     row = {"iteration": 0, "env_steps": 0, "wall_s": 0.0, "mae_mm": initial_mae, "within_5mm": within}
@@ -251,7 +284,7 @@ def _start(runner: Any, env: SoftArmVecEnv, tasks: Tasks, progress: ProgressFn |
 
 def _learn(
     runner: Any,
-    env: SoftArmVecEnv,
+    env: TrainEnv,
     cfg: TrainConfig,
     directory: Path,
     tasks: Tasks,
@@ -262,15 +295,16 @@ def _learn(
     stop_at_mm: float | None,
     progress: ProgressFn | None,
 ) -> None:
-    """PPO in chunks of ``cfg.eval_interval`` iterations up to the budget (or `stop_at_mm`); after each chunk: a
-    held-out evaluation appended to ``run.curve``, a checkpoint and the curve files."""
+    """PPO in chunks up to each held-out evaluation (`TrainConfig.next_evaluation`), up to the budget (or
+    `stop_at_mm`); after each chunk: a held-out evaluation appended to ``run.curve``, a checkpoint and the curve
+    files."""
     t0 = time.perf_counter()
     wall_offset = run.wall_s
     iterations_done = run.iterations_done
     while iterations_done < cfg.num_iterations:
         if stop_at_mm is not None and run.curve[-1]["mae_mm"] <= stop_at_mm:
             break
-        chunk = min(cfg.eval_interval, cfg.num_iterations - iterations_done)
+        chunk = cfg.next_evaluation(iterations_done) - iterations_done
         with contextlib.redirect_stdout(log):
             runner.learn(chunk, init_at_random_ep_len=first_chunk)
         first_chunk = False
@@ -296,13 +330,11 @@ def _learn(
 
 
 # ------------------------------------------------------------------------------------------------ the artifacts
-def _export_onnx(actor: torch.nn.Module, env: SoftArmVecEnv, tasks: Tasks, directory: Path) -> tuple[Path, float]:
-    """Export the actor to ``policy.onnx`` and check it against torch on the held-out observations."""
-    onnx_path = export_onnx(actor, directory / "policy.onnx")
+def _export_onnx(actor: torch.nn.Module, env: TrainEnv, directory: Path) -> tuple[Path, float]:
+    """Export the actor to ``policy.onnx`` and check it against torch on the environments' current observations."""
+    onnx_path = export_onnx(actor, directory / "policy.onnx", env.cfg.obs_dim)
     with torch.inference_mode():
-        obs = env.mdp.observe(
-            env.mdp.plant(tasks.start_pressures, tasks.payloads), tasks.targets, tasks.payloads, tasks.start_pressures
-        )
+        obs = env.get_observations()["policy"]
     diff = onnx_max_abs_diff(actor, onnx_path, obs)
     if not diff <= ONNX_TOLERANCE:
         raise RuntimeError(f"ONNX export disagrees with the torch policy: max |diff| {diff:.3g} > {ONNX_TOLERANCE:g}")
@@ -355,7 +387,9 @@ def train(
     """Train a reaching policy with rsl-rl PPO on `level` and write a policy directory.
 
     Args:
-        level: The training level (a `fidelity_levels.protocol.TorchLevel`: ``pcc`` or ``reduced``).
+        level: The training level: a `fidelity_levels.protocol.TorchLevel` (``pcc``, ``reduced``), or a level in time
+            (``reduced_time``: `fidelity_levels.reduced_time.ReducedTimeModel`, with ``cfg.env.control_period`` its
+            control period; see `training.time_env`).
         cfg: Training config (not modified).
         out_dir: The policy directory (created; an existing run is continued only with ``resume=True``).
         spec: The arm; defaults to ``level.spec``.
@@ -377,12 +411,12 @@ def train(
     """
     _check_stop_at_mm(stop_at_mm)
     spec = level.spec if spec is None else spec
-    level_name = str(getattr(level, "name", type(level).__name__))
+    level_name = level_name_of(level)
     directory = Path(out_dir)
     point = _open_run(directory, cfg, spec, level, level_name, resume, device)
 
     _seed_everything(cfg.seed)
-    env = SoftArmVecEnv(level, cfg.env, spec=spec, prior=prior, device=device, seed=cfg.seed)
+    env = make_env(level, cfg, spec, prior, device)
     eval_tasks = held_out_tasks(env.mdp, cfg)
     rsl_cfg = to_rsl_rl_dict(cfg)
     with contextlib.ExitStack() as stack:
@@ -415,7 +449,7 @@ def train(
         _write_curve(directory, run.curve)
 
     actor = runner.alg.get_policy()
-    onnx_path, diff = _export_onnx(actor, env, eval_tasks, directory)
+    onnx_path, diff = _export_onnx(actor, env, directory)
     curve = run.curve
     result = TrainResult(
         directory=directory,
@@ -428,6 +462,7 @@ def train(
         initial_mae_mm=run.initial_mae_mm,
         final_mae_mm=float(curve[-1]["mae_mm"]),
         steps_to_mm=first_crossings(curve),
+        steps_to_mm_interval=crossing_intervals(curve),
         wall_s_to_mm=first_crossings(curve, column="wall_s"),
         checkpoint=final,
         onnx=onnx_path,

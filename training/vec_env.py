@@ -11,10 +11,9 @@ Thousands of independent episodes step at once on the CPU or a GPU over any torc
   bootstraps every end;
 - ``extras["log"]`` holds the reward terms and diagnostics, every key starting with ``"/"``.
 
-Solving IK costs a roughly fixed ~0.1 s per batched call, far too much to pay at every step for the few
-environments that reset, so tasks (target, payload, IK start pressures) come from a pool of
-``cfg.task_pool_size`` fresh reachable tasks, of which ``cfg.task_pool_refresh`` are replaced every
-``cfg.task_pool_refresh_interval`` steps. Random starts (prior ``none``) are drawn fresh at every reset.
+Tasks (target, payload, IK start pressures) come from a `training.mdp.TaskPool`, refreshed every
+``cfg.task_pool_refresh_interval`` steps. The MDP in time (a control period, a plant with inertia, lag, creep and
+a sensor) is `training.time_env.SoftArmTimeVecEnv`.
 """
 
 from __future__ import annotations
@@ -25,8 +24,10 @@ import torch
 from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
+from softarm_fem.errors import SoftarmInputError
 from training.config import EnvConfig
-from training.mdp import ACTION_DIM, ReachMDP, Tasks, TorchPrior, torch_plant
+from training.evaluation import PolicyFn, RolloutResult, rollout
+from training.mdp import ACTION_DIM, ReachMDP, TaskPool, Tasks, TorchPrior, torch_plant
 from training.reward import REWARD_TERMS
 
 
@@ -64,6 +65,11 @@ class SoftArmVecEnv(VecEnv):
         dtype: torch.dtype | None = None,
         seed: int = 0,
     ) -> None:
+        if cfg.in_time:
+            raise SoftarmInputError(
+                f"EnvConfig.control_period = {cfg.control_period:g} s is the MDP in time: use "
+                "training.time_env.SoftArmTimeVecEnv on a level in time (reduced_time)"
+            )
         self.device = torch.device(device)
         self.level = _move_level(level, self.device)
         self.spec = level.spec if spec is None else spec
@@ -87,16 +93,13 @@ class SoftArmVecEnv(VecEnv):
         self.num_chamber_steps = 0
         self.num_action_clipped = torch.zeros((), dtype=torch.long, device=self.device)
         self.num_pressure_clipped = torch.zeros((), dtype=torch.long, device=self.device)
-        self.pool: Tasks | None = None
-        if cfg.task_pool_size > 0:
-            self.pool = self.mdp.sample_tasks(cfg.task_pool_size, self.generator)
-        self._pool_cursor = 0
+        self.pool = TaskPool(self.mdp, self.generator)
         self._steps = 0
         self.reset()
 
     # ------------------------------------------------------------------------------------------------ state
     _STATE_TENSORS = ("episode_length_buf", "targets", "payloads", "pressures", "tip", "error", "start_error")
-    _STATE_COUNTERS = ("num_chamber_steps", "_pool_cursor", "_steps")
+    _STATE_COUNTERS = ("num_chamber_steps", "_steps")
 
     def state_dict(self) -> dict:
         """Everything that decides the environments' future: the random generator, the episode buffers, the task
@@ -107,8 +110,9 @@ class SoftArmVecEnv(VecEnv):
         state["num_action_clipped"] = self.num_action_clipped.clone()
         state["num_pressure_clipped"] = self.num_pressure_clipped.clone()
         state["generator"] = self.generator.get_state()
-        if self.pool is not None:
-            state["pool"] = {k: getattr(self.pool, k).clone() for k in ("targets", "payloads", "start_pressures")}
+        pool = self.pool.state_dict()
+        state["_pool_cursor"] = pool.pop("cursor")
+        state.update(pool)
         return state
 
     def load_state_dict(self, state: dict) -> None:
@@ -126,13 +130,14 @@ class SoftArmVecEnv(VecEnv):
         self.num_action_clipped = state["num_action_clipped"].to(self.device)
         self.num_pressure_clipped = state["num_pressure_clipped"].to(self.device)
         self.generator.set_state(state["generator"].cpu())  # a generator's state is a CPU byte tensor on any device
-        if "pool" in state:
-            self.pool = Tasks(**{k: v.to(self.device, self.mdp.dtype) for k, v in state["pool"].items()})
+        self.pool.load_state_dict(
+            {"cursor": state["_pool_cursor"], **({"pool": state["pool"]} if "pool" in state else {})}
+        )
 
     # ------------------------------------------------------------------------------------------------ resets
     def reset(self) -> TensorDict:
         """Start a new episode in every environment (fresh tasks); returns the observations."""
-        self._start(torch.arange(self.num_envs, device=self.device), self._draw_tasks(self.num_envs))
+        self._start(torch.arange(self.num_envs, device=self.device), self.pool.draw(self.num_envs, self.generator))
         self.episode_length_buf.zero_()
         return self.get_observations()
 
@@ -144,36 +149,10 @@ class SoftArmVecEnv(VecEnv):
         """
         if len(tasks) != self.num_envs:
             raise ValueError(f"reset_to got {len(tasks)} tasks for {self.num_envs} environments")
-        tasks = Tasks(
-            *(t.to(self.device, self.mdp.dtype) for t in (tasks.targets, tasks.payloads, tasks.start_pressures))
-        )
+        tasks = tasks.to(self.device, self.mdp.dtype)
         self._start(torch.arange(self.num_envs, device=self.device), tasks)
         self.episode_length_buf.zero_()
         return self.get_observations()
-
-    def _draw_tasks(self, n: int) -> Tasks:
-        """`n` new tasks: from the pool (start pressures re-drawn for prior ``none``), or freshly solved."""
-        if self.pool is None:
-            return self.mdp.sample_tasks(n, self.generator)
-        idx = torch.randint(len(self.pool), (n,), generator=self.generator, device=self.device)
-        targets, payloads = self.pool.targets[idx], self.pool.payloads[idx]
-        if self.cfg.prior == "none":
-            start = self.mdp.random_pressures(n, self.generator)
-        else:
-            start = self.pool.start_pressures[idx]
-        return Tasks(targets=targets, payloads=payloads, start_pressures=start)
-
-    def _refresh_pool(self) -> None:
-        """Replace the next ``task_pool_refresh`` pool entries (cyclically) by fresh tasks."""
-        if self.pool is None or self.cfg.task_pool_refresh == 0:
-            return
-        size, k = len(self.pool), self.cfg.task_pool_refresh
-        idx = (self._pool_cursor + torch.arange(k, device=self.device)) % size
-        fresh = self.mdp.sample_tasks(k, self.generator)
-        self.pool.targets[idx] = fresh.targets
-        self.pool.payloads[idx] = fresh.payloads
-        self.pool.start_pressures[idx] = fresh.start_pressures
-        self._pool_cursor = (self._pool_cursor + k) % size
 
     def _start(self, ids: torch.Tensor, tasks: Tasks) -> None:
         self.targets[ids] = tasks.targets
@@ -230,13 +209,18 @@ class SoftArmVecEnv(VecEnv):
             log["/episode/final_error_mm"] = final * 1e3
             log["/episode/start_error_mm"] = self.start_error[ids] * 1e3
             log["/episode/within_5mm"] = (final < 5e-3).float()
-            self._start(ids, self._draw_tasks(int(ids.numel())))
+            self._start(ids, self.pool.draw(int(ids.numel()), self.generator))
         self._steps += 1
         if self._steps % self.cfg.task_pool_refresh_interval == 0:
-            self._refresh_pool()
+            self.pool.refresh(self.generator)
 
         extras = {"time_outs": time_outs, "log": log}
         return self.get_observations(), rewards.to(torch.float32), time_outs.long(), extras
+
+    def rollout(self, policy: PolicyFn, tasks: Tasks, steps: int | None = None) -> RolloutResult:
+        """One deterministic episode per task on this environment's level (`training.evaluation.rollout`), without
+        touching the training episodes."""
+        return rollout(policy, self.mdp, tasks, steps)
 
     # ------------------------------------------------------------------------------------------------ stats
     def clipping_fractions(self) -> dict[str, float]:

@@ -18,10 +18,24 @@ CALIBRATE_SUBDIR = "calibrate"
 REDUCED_SUBDIR = "reduced"
 """The reduced-model artifact's folder inside a calibration folder."""
 
+REDUCED_TIME_SUBDIR = "reduced_time"
+"""The dynamic reduced-model artifact's folder inside a calibration folder (`softarm calibrate --dynamics`)."""
+
 CALIBRATE_DIR = OUT_DIR / CALIBRATE_SUBDIR
 """Default output folder of `softarm calibrate`."""
 
 REDUCED_ARTIFACT = CALIBRATE_DIR / REDUCED_SUBDIR
 """Default reduced-model artifact of `softarm train` and `softarm bench`."""
 
-__all__ = ["CALIBRATE_DIR", "CALIBRATE_SUBDIR", "OUT_DIR", "REDUCED_ARTIFACT", "REDUCED_SUBDIR"]
+REDUCED_TIME_ARTIFACT = CALIBRATE_DIR / REDUCED_TIME_SUBDIR
+"""Default dynamic reduced-model artifact of `softarm train --level reduced_time`."""
+
+__all__ = [
+    "CALIBRATE_DIR",
+    "CALIBRATE_SUBDIR",
+    "OUT_DIR",
+    "REDUCED_ARTIFACT",
+    "REDUCED_SUBDIR",
+    "REDUCED_TIME_ARTIFACT",
+    "REDUCED_TIME_SUBDIR",
+]

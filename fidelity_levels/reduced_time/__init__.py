@@ -24,6 +24,10 @@ Per control period T (one command u held, `substeps` sub-intervals of h = T / su
    recorded at the sub-interval ends (between control instants they are interpolated along the period's path of q
    or P_e, so the static map is called once per step), plus noise from a `torch.Generator`.
 
+Domain randomisation: `reset(..., variation=RowVariation(...))` gives each row its own actuation time constant,
+factor on the Prony moduli (an exact propagator per row: the moduli also set the creep's time scales) and sensor
+noise standard deviation; the same generator state gives the same standard-normal draws.
+
 Every effect switches off as in `fidelity_levels.time_fe.Effects`; with all of them off a step is the static
 reduced model at the command, exactly. Calibration: `fit.fit_reduced_time` (FE transients and eigen-analyses on an
 executor, then least squares through the differentiable model). Artifact: `artifact` (metadata.json recording the
@@ -33,7 +37,7 @@ Modules: `config`, `inputs`, `sensor`, `modes`, `model`, `transients`, `fit`, `a
 """
 
 from .artifact import ARTIFACT_FORMAT, REDUCED_TIME_ARTIFACT, read_metadata
-from .config import FORMS, ReducedTimeConfig, ReducedTimeFitConfig
+from .config import FORMS, ReducedTimeConfig, ReducedTimeFitConfig, RowVariation
 from .fit import ReducedTimeReport, TransientData, fit_reduced_time, rollout, trajectory_errors
 from .inputs import TorchActuation, TorchCreep
 from .model import ReducedTimeModel
@@ -50,6 +54,7 @@ __all__ = [
     "ReducedTimeFitConfig",
     "ReducedTimeModel",
     "ReducedTimeReport",
+    "RowVariation",
     "TorchActuation",
     "TorchCreep",
     "TorchTipSensor",

@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import torch
+
 from softarm_fem.errors import SoftarmInputError
 
 from ..time_fe import Effects
@@ -43,6 +45,22 @@ class ReducedTimeConfig:
             raise SoftarmInputError(f"ReducedTimeConfig.control_period = {period!r} s must be a finite number > 0 s")
 
 
+@dataclass(frozen=True, eq=False)
+class RowVariation:
+    """Per-row overrides of the arm description for domain randomisation (each None: the arm's own value).
+
+    Given to `ReducedTimeModel.reset`, it holds until the next reset; the values are checked there (a tensor of
+    shape (B,), B the rows of the batch, each value in its range, else `SoftarmInputError`). A field whose effect
+    is off (`Effects`) is checked but has no effect. The dead time and rate limit of the valves, the relaxation
+    times of the creep and the sensor's rate and latency stay the arm's.
+    """
+
+    time_constant: torch.Tensor | None = None  # (B,) [s] actuation first-order time constant per row, each > 0
+    # (B,) [-] factor on every Prony modulus per row, each >= 0, and factor * sum(moduli) < 1
+    creep_scale: torch.Tensor | None = None
+    noise: torch.Tensor | None = None  # (B,) [m] sensor noise standard deviation per row, each >= 0
+
+
 @dataclass(frozen=True)
 class ReducedTimeFitConfig:
     """What `fit_reduced_time` simulates on the FE and how it fits.
@@ -71,4 +89,4 @@ class ReducedTimeFitConfig:
                 raise SoftarmInputError(f"ReducedTimeFitConfig.{name} = {value!r} [-] must be an integer >= {low}")
 
 
-__all__ = ["FORMS", "ReducedTimeConfig", "ReducedTimeFitConfig"]
+__all__ = ["FORMS", "ReducedTimeConfig", "ReducedTimeFitConfig", "RowVariation"]

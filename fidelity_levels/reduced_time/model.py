@@ -1,22 +1,25 @@
 """The dynamic reduced model: a batch of arms in time at the control period, in torch (CPU or CUDA).
 
 See `fidelity_levels.reduced_time` for the equations. State is held in tensors; dtype and device follow the
-pressures given to `reset`, as the static reduced model follows its inputs.
+pressures given to `reset`, as the static reduced model follows its inputs. `reset(..., variation=RowVariation(...))`
+gives each row its own actuation time constant, creep scale and sensor noise (domain randomisation).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import torch
 
+from softarm_fem.errors import SoftarmInputError
 from softarm_fem.fe_dynamics import DEFAULT_TIME_STEP
 
 from ..reduced import ReducedModel
-from .config import ReducedTimeConfig
+from .config import ReducedTimeConfig, RowVariation
 from .inputs import TorchActuation, TorchCreep
 from .modes import ModalLaw, bending_matrix, propagator
 from .sensor import TorchTipSensor
@@ -27,7 +30,8 @@ _BENDING = [1, 2, 4, 5]  # module coordinates that the modes move (bending x, y 
 class ReducedTimeModel:
     """A batch of arms in time: static reduced map + low-order modes + actuation, creep and sensor.
 
-    Usage: `reset(pressures, payload)`, then `step(commands)` once per control period.
+    Usage: `reset(pressures, payload)`, then `step(commands)` once per control period. `reset(..., variation=...)`
+    randomises the arm per row (`RowVariation`) until the next reset.
 
     Args:
         static: the calibrated static reduced model (its artifact fixes the arm).
@@ -39,6 +43,8 @@ class ReducedTimeModel:
         control_period: seconds per step [s].
         substeps: sub-intervals per step [-].
     """
+
+    name = "reduced_time"  # the level's name (training runs and policies record it)
 
     def __init__(self, static: ReducedModel, law: ModalLaw, config: ReducedTimeConfig | None = None) -> None:
         self.static = static
@@ -56,6 +62,7 @@ class ReducedTimeModel:
         self._sensor = TorchTipSensor(spec.sensing, enabled=e.sensing)
         self._time = 0.0
         self._started = False
+        self._variation: RowVariation | None = None
         self.metadata: dict[str, Any] = {}
 
     # ------------------------------------------------------------------------------------------------------------
@@ -63,6 +70,11 @@ class ReducedTimeModel:
     def time(self) -> float:
         """Simulated time since the last reset [s]."""
         return self._time
+
+    @property
+    def variation(self) -> RowVariation | None:
+        """The per-row variation given to the last reset (None: the arm's own values for every row)."""
+        return self._variation
 
     @property
     def tip(self) -> torch.Tensor:
@@ -97,7 +109,11 @@ class ReducedTimeModel:
 
     # ------------------------------------------------------------------------------------------------------------
     def reset(
-        self, pressures: torch.Tensor, payload: torch.Tensor, generator: torch.Generator | None = None
+        self,
+        pressures: torch.Tensor,
+        payload: torch.Tensor,
+        generator: torch.Generator | None = None,
+        variation: RowVariation | None = None,
     ) -> torch.Tensor:
         """Every arm at rest in static equilibrium under `pressures` (B, 6) [Pa] with `payload` (B,) [kg].
 
@@ -106,18 +122,26 @@ class ReducedTimeModel:
             payload: tip payloads [kg].
             generator: the sensor noise's generator, on the pressures' device (None: a new one seeded with the
                 arm's `sensing.seed`).
+            variation: per-row time constants, creep scales and sensor noise until the next reset (None, or a
+                field None: the arm's own values). The noise draws do not depend on it: the same generator state
+                gives the same standard-normal draws, scaled by each row's standard deviation.
 
         Returns:
             The measured tips at t = 0 [m], shape (B, 3).
+
+        Raises:
+            SoftarmInputError: a variation field of another shape than (B,) or with a value outside its range.
         """
-        p = self._check(pressures, "start pressures")
+        p = self._check(pressures, "start pressures", any_rows=True)
         m = torch.as_tensor(payload, dtype=p.dtype, device=p.device).reshape(-1)
         if m.shape != (p.shape[0],) or not bool(torch.isfinite(m).all()) or bool((m < 0).any()):
             raise ValueError(f"payload must be {p.shape[0]} finite values >= 0 kg, got shape {tuple(m.shape)}")
+        tau, scale, noise = self._check_variation(variation, p)
+        self._variation = variation
         self._m = m
         self._time = 0.0
-        self._act.reset(p)
-        self._creep.reset(p)
+        self._act.reset(p, time_constant=tau)
+        self._creep.reset(p, scale=scale)
         self._pe = p
         self._bmat = bending_matrix(self.spec, p.dtype).to(p.device)
         self._binv = torch.linalg.inv(self._bmat)
@@ -125,7 +149,7 @@ class ReducedTimeModel:
         self._q = p @ self._bmat.T  # the dynamic pose (pressure form) in module coordinates
         self._xs = self._tip  # static equilibrium at the effective pressures (tip form)
         self._v: Any = None  # rates of the moving coordinates (None: at rest)
-        self._sensor.reset(0.0, self._tip, generator)
+        self._sensor.reset(0.0, self._tip, generator, noise=noise)
         self._started = True
         return self._sensor.read(0.0)
 
@@ -248,12 +272,57 @@ class ReducedTimeModel:
         lower, upper = self.spec.pressure_bounds
         return like.new_tensor(lower), like.new_tensor(upper)
 
-    def _check(self, pressures: torch.Tensor, what: str) -> torch.Tensor:
+    def _check_variation(
+        self, variation: RowVariation | None, p: torch.Tensor
+    ) -> tuple[torch.Tensor | None, torch.Tensor | None, torch.Tensor | None]:
+        """The variation's fields as (B, 1) tensors in the pressures' dtype and device (None: the arm's value).
+
+        Raises:
+            SoftarmInputError: not a RowVariation, a field not of shape (B,), or a value outside its range.
+        """
+        if variation is None:
+            return None, None, None
+        if not isinstance(variation, RowVariation):
+            raise SoftarmInputError(f"variation = {variation!r} must be a RowVariation or None")
+        rows = p.shape[0]
+        g_sum = float(sum(self.spec.material.prony_moduli))
+
+        def check(name: str, unit: str, valid: str, bad: Callable[[torch.Tensor], torch.Tensor]) -> torch.Tensor | None:
+            value = getattr(variation, name)
+            if value is None:
+                return None
+            v = torch.as_tensor(value)
+            if v.shape != (rows,):
+                bracketed = unit if unit.startswith("[") else f"[{unit}]"
+                raise SoftarmInputError(
+                    f"RowVariation.{name} must have shape ({rows},) {bracketed} (one value per row), got "
+                    f"{tuple(v.shape)}"
+                )
+            v = v.to(dtype=p.dtype, device=p.device)
+            wrong = ~torch.isfinite(v) | bad(v)
+            if bool(wrong.any()):
+                row = int(torch.nonzero(wrong)[0, 0])
+                raise SoftarmInputError(
+                    f"RowVariation.{name} = {float(v[row]):g} {unit} (row {row}) must be a finite number {valid}"
+                )
+            return v[:, None]
+
+        creep_valid = ">= 0" if g_sum == 0.0 else f"in [0, {1.0 / g_sum:g}) (scale * sum(prony_moduli) < 1)"
+        return (
+            check("time_constant", "s", "> 0 s", lambda v: v <= 0.0),
+            check("creep_scale", "[-]", creep_valid, lambda v: (v < 0.0) | (v * g_sum >= 1.0)),
+            check("noise", "m", ">= 0 m", lambda v: v < 0.0),
+        )
+
+    def _check(self, pressures: torch.Tensor, what: str, any_rows: bool = False) -> torch.Tensor:
+        """`pressures` as a float tensor, refused unless (B, 6) within the bounds (B the batch since the last reset,
+        or any with `any_rows`: a reset may change the batch)."""
         p = torch.as_tensor(pressures)
         if not p.is_floating_point():
             p = p.to(torch.float64)
-        if p.dim() != 2 or p.shape[1] != 6 or (self._started and p.shape[0] != self._m.shape[0]):
-            rows = self._m.shape[0] if self._started else "B"
+        fixed = self._started and not any_rows
+        if p.dim() != 2 or p.shape[1] != 6 or (fixed and p.shape[0] != self._m.shape[0]):
+            rows = self._m.shape[0] if fixed else "B"
             raise ValueError(f"{what} must have shape ({rows}, 6) [Pa], got {tuple(p.shape)}")
         lower, upper = self._bounds(p)
         tol = 1e-9 * torch.clamp(upper, min=1.0)

@@ -7,6 +7,9 @@ Approximation, documented in docs/modelling.md: the noise comes from a `torch.Ge
 (B, 3) per tick that a read sees (the ticks nobody reads draw nothing), so the noise has the numpy sensor's
 distribution, independent across ticks, rows and coordinates, but not its PCG64 sequence. The same generator state
 gives the same readings.
+
+Per-row noise (domain randomisation, `config.RowVariation.noise`): `reset(..., noise=sigma)` scales the same
+standard-normal draws by each row's own standard deviation, so the generator's sequence does not change.
 """
 
 from __future__ import annotations
@@ -37,6 +40,7 @@ class TorchTipSensor:
         self._generator: torch.Generator | None = None
         self._tick = -(2**62)
         self._noise: torch.Tensor | None = None
+        self._sigma: float | torch.Tensor = float(spec.noise)
 
     @property
     def history(self) -> float:
@@ -47,9 +51,24 @@ class TorchTipSensor:
         """Index k of the newest sample available at time t [s]."""
         return math.floor((t - self.spec.latency) * self.spec.rate + TICK_TOLERANCE)
 
-    def reset(self, t0: float, tip: torch.Tensor, generator: torch.Generator | None = None) -> None:
+    def reset(
+        self,
+        t0: float,
+        tip: torch.Tensor,
+        generator: torch.Generator | None = None,
+        noise: torch.Tensor | None = None,
+    ) -> None:
         """At rest at `tip` [m] (B, 3) until `t0` [s]; the noise is drawn from `generator` (None: a fresh one seeded
-        with the arm's `sensing.seed`)."""
+        with the arm's `sensing.seed`).
+
+        Args:
+            noise: per-row standard deviations [m] (B, 1), each >= 0 (checked by the caller), in the tips' dtype and
+                device; None: the spec's `noise` for every row.
+        """
+        if noise is None:
+            self._sigma = float(self.spec.noise)
+        else:
+            self._sigma = noise.reshape(-1, 1).expand_as(tip).contiguous()
         if generator is None:
             generator = torch.Generator(device=tip.device).manual_seed(int(self.spec.seed))
         self._generator = generator
@@ -81,7 +100,7 @@ class TorchTipSensor:
             self._noise = torch.randn(tip.shape, generator=self._generator, dtype=tip.dtype, device=tip.device)
             self._tick = k
         assert self._noise is not None
-        return self._interpolate(self._tick / self.spec.rate) + self.spec.noise * self._noise
+        return self._interpolate(self._tick / self.spec.rate) + self._sigma * self._noise
 
     def _interpolate(self, tq: float) -> torch.Tensor:
         ts = self._times

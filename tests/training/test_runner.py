@@ -66,8 +66,12 @@ def test_run_directory_records_provenance(run, spec):
     assert meta["seed"] == 1 and meta["versions"]["rsl-rl-lib"] == "5.5.1"
     summary = json.loads((d / "summary.json").read_text())
     expected = {"prior", "level", "seed", "env_steps", "wall_s", "final_mae_mm", "steps_to_mm", "checkpoint", "onnx"}
+    expected.add("steps_to_mm_interval")
     assert expected <= set(summary) and set(run.summary_json()) == expected
-    assert set(summary["steps_to_mm"]) == {"10", "5"}
+    assert set(summary["steps_to_mm"]) == {"10", "5"} and set(summary["steps_to_mm_interval"]) == {"10", "5"}
+    for key, interval in summary["steps_to_mm_interval"].items():  # the crossing lies in [lo, hi], hi the point
+        assert (interval is None) == (summary["steps_to_mm"][key] is None)
+        assert interval is None or interval[0] <= interval[1] == summary["steps_to_mm"][key]
     lines = (d / "learning_curve.csv").read_text().splitlines()
     assert lines[0] == "iteration,env_steps,wall_s,mae_mm,within_5mm" and len(lines) == 1 + len(run.curve)
 

@@ -97,7 +97,7 @@ def test_rrl_episodes_start_at_the_ik_solution(pcc):
 
 def test_targets_are_plant_tips_of_in_bound_pressures(sag_level, spec):
     env = SoftArmVecEnv(sag_level, dataclasses.replace(SMALL, prior="none"), seed=1)
-    pool = env.pool
+    pool = env.pool.tasks
     lo, hi = (torch.as_tensor(b, dtype=torch.float64) for b in spec.pressure_bounds)
     assert torch.all(pool.start_pressures >= lo) and torch.all(pool.start_pressures <= hi)
     assert torch.all((pool.payloads >= 0.0) & (pool.payloads <= 0.3))

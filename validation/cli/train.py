@@ -12,12 +12,16 @@ from pathlib import Path
 
 from softarm_fem.errors import SoftarmInputError
 from validation.cli._common import add_arm_option, add_json_option, arm_from_args, positive_float, positive_int
-from validation.defaults import REDUCED_ARTIFACT
+from validation.defaults import REDUCED_ARTIFACT, REDUCED_TIME_ARTIFACT
 
 DEFAULT_STEPS = 1_000_000
 """Default training budget [env steps, summed over environments]."""
 DEFAULT_REDUCED = str(REDUCED_ARTIFACT)
 """Where `softarm calibrate` writes the reduced-model artifact by default."""
+DEFAULT_REDUCED_TIME = str(REDUCED_TIME_ARTIFACT)
+"""Where `softarm calibrate --dynamics` writes the dynamic reduced-model artifact by default."""
+LEVELS = ("reduced", "pcc", "reduced_time")
+"""Training levels: the static reduced model, the PCC model, the dynamic reduced model (the MDP in time)."""
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -28,12 +32,36 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Train a reaching policy with rsl-rl PPO on a fidelity level and report the held-out MAE.",
     )
     p.add_argument("--prior", choices=("ik", "none"), default="ik", help="ik: residual RL on the PCC IK; none: RL")
-    p.add_argument("--level", choices=("reduced", "pcc"), default="reduced", help="training level (default reduced)")
+    p.add_argument(
+        "--level",
+        choices=LEVELS,
+        default="reduced",
+        help="training level (default reduced); reduced_time: the arm in time at its control period",
+    )
     p.add_argument(
         "--reduced",
         metavar="PATH",
         default=DEFAULT_REDUCED,
         help=f"calibrated reduced model from softarm calibrate (default {DEFAULT_REDUCED})",
+    )
+    p.add_argument(
+        "--reduced-time",
+        metavar="PATH",
+        default=DEFAULT_REDUCED_TIME,
+        help=f"with --level reduced_time: the model from softarm calibrate --dynamics (default {DEFAULT_REDUCED_TIME})",
+    )
+    t = p.add_argument_group("the MDP in time (--level reduced_time)")
+    t.add_argument(
+        "--observation",
+        choices=("paper", "extended"),
+        default="paper",
+        help="paper: the 13 values of the paper; extended: also the previous action, tip motion, time (23)",
+    )
+    t.add_argument("--moving-target", action="store_true", help="targets move during each episode")
+    t.add_argument(
+        "--randomise",
+        action="store_true",
+        help="domain randomisation: actuation time constant, creep moduli, sensor noise, payload error per episode",
     )
     p.add_argument(
         "--steps", type=positive_int, default=DEFAULT_STEPS, help=f"env steps to train (default {DEFAULT_STEPS:,})"
@@ -56,6 +84,23 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _level(args: argparse.Namespace, spec):
     from training.gym_env import make_level
 
+    if args.level == "reduced_time":
+        from fidelity_levels.reduced_time import ReducedTimeModel
+
+        if not (Path(args.reduced_time) / "metadata.json").is_file():
+            raise SoftarmInputError(
+                f"no dynamic reduced model at {args.reduced_time}: run `softarm calibrate --dynamics` first or pass "
+                "--reduced-time PATH"
+            )
+        return ReducedTimeModel.load(args.reduced_time, spec)
+    options = (
+        ("--observation extended", args.observation != "paper"),
+        ("--moving-target", args.moving_target),
+        ("--randomise", args.randomise),
+    )
+    timed = [flag for flag, on in options if on]
+    if timed:
+        raise SoftarmInputError(f"{', '.join(timed)} belong to the MDP in time: add --level reduced_time")
     if args.level == "reduced" and not (Path(args.reduced) / "metadata.json").is_file():
         raise SoftarmInputError(
             f"no calibrated reduced model at {args.reduced}: run `softarm calibrate` first, pass --reduced PATH, "
@@ -71,7 +116,7 @@ def run(args: argparse.Namespace) -> int:
     from rich.table import Table
 
     from softarm_fem.provenance import write_json
-    from training.config import EnvConfig, TrainConfig
+    from training.config import EnvConfig, RandomisationConfig, TrainConfig
     from training.runner import train
 
     check_device(args.device)
@@ -80,12 +125,26 @@ def run(args: argparse.Namespace) -> int:
     spec = arm_from_args(args)
     level = _level(args, spec)
     env = EnvConfig(prior=args.prior)
+    if args.level == "reduced_time":
+        env = dataclasses.replace(
+            env,
+            control_period=level.control_period,
+            observation=args.observation,
+            moving_target=args.moving_target,
+            randomisation=RandomisationConfig() if args.randomise else None,
+        )
     if args.num_envs is not None:
         env = dataclasses.replace(env, num_envs=args.num_envs)
     cfg = TrainConfig(env=env, total_env_steps=args.steps, seed=args.seed)
+    timing = ""
+    if cfg.env.in_time:
+        timing = (
+            f" period={cfg.env.control_period:g} s observation={cfg.env.observation} moving_target="
+            f"{cfg.env.moving_target} randomised={cfg.env.randomisation is not None}"
+        )
     console.print(
         f"[bold]softarm train[/] prior={args.prior} level={args.level} seed={args.seed} device={args.device} "
-        f"envs={cfg.env.num_envs} budget={cfg.num_iterations * cfg.steps_per_iteration:,} steps -> {out}"
+        f"envs={cfg.env.num_envs} budget={cfg.num_iterations * cfg.steps_per_iteration:,} steps{timing} -> {out}"
     )
 
     with Progress(
@@ -165,6 +224,9 @@ def interrupted(args: argparse.Namespace) -> str:
     if not latest.exists():
         return f"no checkpoint was written yet in {out}; start again (remove {out} first if it exists)"
     flags = " ".join(f"--{k.replace('_', '-')} {v}" for k, v in (("prior", args.prior), ("level", args.level)))
+    if args.level == "reduced_time":
+        flags += f" --reduced-time {args.reduced_time} --observation {args.observation}"
+        flags += " --moving-target" * args.moving_target + " --randomise" * args.randomise
     return (
         f"the last checkpoint is {latest}; continue with: softarm train {flags} --seed {args.seed} --out {out} --resume"
     )

@@ -16,10 +16,9 @@ from fidelity_levels.reduced import ReducedModel
 from fidelity_levels.reduced_time import ReducedTimeFitConfig, ReducedTimeReport, fit_reduced_time
 from softarm_fem.provenance import write_json
 from softarm_fem.spec import ArmSpec
+from validation.defaults import REDUCED_TIME_SUBDIR
 from validation.units import to_g, to_mm
 
-REDUCED_TIME_SUBDIR = "reduced_time"
-"""The dynamic artifact's folder inside the output folder."""
 TARGET_MAE = 1e-3  # [m] held-out tip-trajectory MAE the dynamic model aims for, at every payload
 
 

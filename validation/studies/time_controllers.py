@@ -31,7 +31,7 @@ from fidelity_levels.ik import level_tip_jacobian
 from softarm_fem import ArmSpec
 from softarm_fem.errors import SoftarmInputError
 from training.config import EnvConfig
-from training.mdp import ReachMDP
+from training.mdp import ReachMDP, TimeObservation
 from validation.studies.controllers import DEFAULT_DAMPING, dls_actions
 
 TIME_CONTROLLERS = ("ik_open_loop", "jacobian_closed_loop", "rrl", "rl")
@@ -68,9 +68,10 @@ def cached_policy(directory: str | Path, spec: ArmSpec) -> Any:
     return _POLICIES[key]
 
 
-def policy_mdp(policy: Any, spec: ArmSpec) -> ReachMDP:
-    """The policy's training MDP (observation builder, action law, dtype), without a forward map."""
-    return policy.mdp(_SteppedPlant(), spec)
+def policy_mdp(policy: Any, spec: ArmSpec, control_period: float) -> ReachMDP:
+    """The policy's training MDP (observation builder, action law, dtype), without a forward map, for a loop at
+    `control_period` [s] (refused, with the reason, if it was trained for another: `TrainedPolicy.check_loop`)."""
+    return policy.mdp(_SteppedPlant(), spec, control_period=control_period)
 
 
 def baseline_mdp(spec: ArmSpec, env: EnvConfig) -> ReachMDP:
@@ -90,8 +91,10 @@ def time_controller(
     env: EnvConfig,
     policy_dir: str | None = None,
     damping: float = DEFAULT_DAMPING,
+    control_period: float | None = None,
 ) -> tuple[TimeController, torch.dtype]:
-    """The controller `name` and the dtype it holds its commanded pressures in.
+    """A new controller `name` (one per episode: a policy with the extended observation remembers its last action
+    and reading) and the dtype it holds its commanded pressures in.
 
     Args:
         name: one of `TIME_CONTROLLERS`.
@@ -99,10 +102,13 @@ def time_controller(
         env: the MDP settings of the action law (the policies' own for `rrl`/`rl`).
         policy_dir: the policy directory (`rrl` and `rl` only).
         damping: lambda [m] of the Jacobian loop's damped least squares.
+        control_period: the loop's control period [s]; default the arm's.
 
     Raises:
-        SoftarmInputError: an unknown controller, or a policy controller without a directory.
+        SoftarmInputError: an unknown controller, a policy controller without a directory, or a policy trained for
+            another control period or observation (`TrainedPolicy.check_loop`).
     """
+    period = float(spec.control.period) if control_period is None else float(control_period)
     if name == "ik_open_loop":
         return _ik_open_loop, torch.float64
     if name == "jacobian_closed_loop":
@@ -111,7 +117,7 @@ def time_controller(
         if policy_dir is None:
             raise SoftarmInputError(f"controller '{name}' needs a policy directory (softarm train)")
         policy = cached_policy(policy_dir, spec)
-        mdp = policy_mdp(policy, spec)
+        mdp = policy_mdp(policy, spec, period)
         return _policy_controller(policy, mdp), mdp.dtype
     raise SoftarmInputError(f"unknown controller '{name}'; valid: {', '.join(TIME_CONTROLLERS)}")
 
@@ -139,15 +145,29 @@ def _jacobian_loop(model: PCCModel, mdp: ReachMDP, damping: float) -> TimeContro
 
 
 def _policy_controller(policy: Any, mdp: ReachMDP) -> TimeController:
+    """The policy's decisions; for the extended observation it keeps the last applied action and reading, and the
+    time in the episode saturates at the training episode's end (an evaluation may run longer)."""
+    timing: TimeObservation | None = None
+    last: torch.Tensor | None = None
+    steps = 0
+
     @torch.inference_mode()
     def decide(
         measured: np.ndarray, target: np.ndarray, payload: float, commanded: np.ndarray, ik: np.ndarray
     ) -> np.ndarray:
+        nonlocal timing, last, steps
         p = torch.as_tensor(commanded, dtype=mdp.dtype).reshape(1, 6)
         tip = torch.as_tensor(measured, dtype=mdp.dtype).reshape(1, 3)
         tgt = torch.as_tensor(target, dtype=mdp.dtype).reshape(1, 3)
         m = torch.full((1,), payload, dtype=mdp.dtype)
-        new, *_ = mdp.apply_action(p, policy(mdp.observe(tip, tgt, m, p)))
+        if timing is None or last is None:
+            timing = TimeObservation.start(tip)
+        else:
+            elapsed = torch.full((1,), min(steps / mdp.cfg.episode_length, 1.0), dtype=mdp.dtype)
+            timing = TimeObservation(timing.previous_action, tip - last, elapsed)
+        new, applied, *_ = mdp.apply_action(p, policy(mdp.observe(tip, tgt, m, p, timing)))
+        timing = TimeObservation(applied, timing.displacement, timing.elapsed)
+        last, steps = tip, steps + 1
         return new[0].double().numpy()
 
     return decide

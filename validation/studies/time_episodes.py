@@ -145,7 +145,7 @@ def run_episode(spec: ArmSpec, episode: Episode) -> EpisodeResult:
     # gives the tips that `step_size` substeps would (each the same solve), for a third of the cost (measured)
     step_size = period if ep.effects == Effects.none() else ep.step_size
     plant = TimeFEPlant(spec, ep.fe_settings, ep.effects, step_size, period)
-    controller, dtype = time_controller(ep.controller, spec, ep.env, ep.policy_dir)
+    controller, dtype = time_controller(ep.controller, spec, ep.env, ep.policy_dir, control_period=period)
     times = np.arange(n + 1) / ep.control_hz
     tips = np.full((n + 1, 3), np.nan)
     measured = np.full((n + 1, 3), np.nan)

@@ -173,6 +173,10 @@ def plan_episodes(spec: ArmSpec, policies: Mapping[str, Any], config: TimeEvalua
     env = _shared_env(policies)
     controllers = controllers_to_run(config, policies)
     rates = config.rates(spec)
+    for name, policy in policies.items():  # before any FE work: a policy trained in time runs at its own rate only
+        if name in controllers:
+            for hz in rates:
+                policy.check_loop(1.0 / hz)
     pcc = PCCModel(spec)
     sensor_seed = spec.sensing.seed if config.sensor_seed is None else int(config.sensor_seed)
     common: dict[str, Any] = {"env": env, "fe_settings": config.fe_settings, "step_size": config.step_size}
@@ -192,7 +196,8 @@ def plan_episodes(spec: ArmSpec, policies: Mapping[str, Any], config: TimeEvalua
             starts = {c: ik for c in controllers}
             if "rl" in controllers:  # the static study's RL starts: one seeded draw for the trajectory's points
                 gen = torch.Generator().manual_seed(config.seed)
-                mdp = policy_mdp(policies["rl"], spec)
+                rl_env = policies["rl"].config.env
+                mdp = policy_mdp(policies["rl"], spec, rl_env.control_period or spec.control.period)
                 tt = torch.as_tensor(targets)
                 starts["rl"] = mdp.start_pressures(tt, torch.zeros(len(tt), dtype=tt.dtype), gen).double().numpy()
             for hz in rates:
