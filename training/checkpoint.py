@@ -247,3 +247,13 @@ def _remove_after(directory: Path, iterations_done: int) -> list[str]:
             path.unlink()
             removed.append(path.name)
     return removed
+
+
+def checkpoint_env_steps(iteration: int, steps_per_iteration: int) -> int:
+    """Env steps of training behind ``model_{iteration}.pt`` [-].
+
+    rsl-rl names a checkpoint by the 0-based index of the last iteration it has done (``OnPolicyRunner.learn``
+    saves ``model_{it}.pt`` after the update of iteration ``it``; `training.checkpoint.save_resume_point` rewrites
+    that file with ``iterations_done = it + 1``), so ``model_0.pt`` holds one iteration of training, not none.
+    """
+    return (int(iteration) + 1) * int(steps_per_iteration)

@@ -1,9 +1,12 @@
 """`softarm pipeline`: the whole study on one arm, end to end, reusing whatever a previous run already finished.
 
-verify (the FE model solves its equations right) -> calibrate (FE datasets, reduced model) -> validate (PCC and
-reduced vs FE) -> train RRL and RL (rsl-rl PPO on the reduced model, several seeds) -> evaluate (Table 1 on reduced
-and FE, sim-to-sim gap) -> evaluate in time (every controller on the static FE and on the FE in time: inertia,
-pneumatic lag, creep, the sensor) -> training efficiency (learning curves on reduced, checkpoints on FE) -> report.
+verify (the FE model solves its equations right) -> calibrate (FE datasets, reduced model) -> calibrate in time (FE
+transients, the dynamic reduced model) -> validate (PCC and reduced vs FE) -> train RRL and RL (rsl-rl PPO on the
+reduced model, several seeds; and one seed each on PCC, on the dynamic reduced model, and on it with domain
+randomisation) -> evaluate (Table 1 on reduced and FE, sim-to-sim gap) -> evaluate in time (every controller on the
+static FE and on the FE in time: inertia, pneumatic lag, creep, the sensor) -> the fidelity ladder (every training
+level's policies on both FE plants, and the gap in time) -> training efficiency (learning curves on reduced,
+checkpoints on FE; the runs in time, checkpoints on the FE in time) -> report.
 
 Every stage writes its results under the output folder with a key (arm hash + the stage's settings); a rerun with
 the same key loads them instead of recomputing, so an interrupted pipeline resumes at the first unfinished stage.
@@ -12,7 +15,6 @@ the same key loads them instead of recomputing, so an interrupted pipeline resum
 from __future__ import annotations
 
 import dataclasses
-import json
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -22,9 +24,10 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from softarm_fem import ArmSpec, default_arm
-from softarm_fem.provenance import load_tensors, package_versions, sha256_bytes, sha256_files, write_json
+from softarm_fem.provenance import load_tensors, package_versions, write_json
 from validation.defaults import CALIBRATE_SUBDIR
 from validation.paper import TRAJECTORY_POINTS
+from validation.pipeline_time import EVAL_RATIO, VARIANTS, TimeStages, run_name
 from validation.stages import (
     CheckpointMAE,
     EfficiencySummary,
@@ -32,6 +35,8 @@ from validation.stages import (
     PipelineSummary,
     TrainRun,
     cached_stage,
+    file_hash,
+    stage_hash,
     with_key,
 )
 from validation.studies.calibration import CalibrationSummary
@@ -72,6 +77,19 @@ class PipelineConfig:
     time_laps: tuple[tuple[str, float], ...] | None = None  # [s] lap time per trajectory; None: circle 10, Viviani 20
     time_rates: tuple[float, ...] | None = None  # [Hz] None: the arm's control rate and half of it
     time_effects_budget: bool = True  # also the moving targets with each effect off (the error budget)
+    # the dynamic reduced model (softarm calibrate --dynamics; None: its defaults)
+    time_transients: int | None = None  # [-] training FE transients
+    time_holdout_per_payload: int | None = None  # [-] held-out FE transients per payload
+    time_eigen_poses: int | None = None  # [-] FE eigen-analyses
+    time_fit_iterations: int | None = None  # [-] L-BFGS iterations
+    # the fidelity ladder: one seed per prior on each further level (budgets in env steps)
+    ladder: bool = True  # train on pcc and in time (with and without randomisation), evaluate on both FE plants
+    pcc_rrl_steps: int = 200_000
+    pcc_rl_steps: int = 400_000
+    time_rrl_steps: int = 1_000_000
+    time_rl_steps: int = 1_000_000
+    time_moving_target: bool = True  # train in time on moving targets (the ladder tracks moving targets)
+    time_fe_targets_per_payload: int = 2  # [-] held-out targets per payload of each checkpoint on the FE in time
 
     @staticmethod
     def quick_config() -> PipelineConfig:
@@ -92,16 +110,20 @@ class PipelineConfig:
             time_budget=2.0,
             time_payloads=(0.0, 0.3),
             time_laps=(("circle", 4.0), ("viviani", 4.0)),
+            time_transients=4,
+            time_holdout_per_payload=1,
+            time_eigen_poses=16,
+            time_fit_iterations=5,
+            pcc_rrl_steps=20_000,
+            pcc_rl_steps=20_000,
+            time_rrl_steps=30_000,
+            time_rl_steps=30_000,
+            time_fe_targets_per_payload=1,
         )
 
 
-def _key(spec: ArmSpec, *parts: Any) -> str:
-    text = json.dumps([spec.spec_hash, *[repr(p) for p in parts]], sort_keys=True)
-    return sha256_bytes(text.encode())[:16]
-
-
 @dataclass
-class Pipeline:
+class Pipeline(TimeStages):
     """One pipeline run in `out` (see module docstring)."""
 
     out: Path
@@ -120,7 +142,7 @@ class Pipeline:
         from validation.studies.verification import run_verification
 
         path = self.out / "verify.json"
-        key = _key(self.spec, "verify", self.config.quick)
+        key = stage_hash(self.spec, "verify", self.config.quick)
         if (hit := cached_stage(path, key)) is not None:
             self.reused.append("verify")
             return VerificationReport.from_dict(hit)
@@ -144,7 +166,7 @@ class Pipeline:
             trajectory_every=c.anchor_every,
             reduced=ReducedConfig(steps=c.reduced_steps),
         )
-        key = _key(self.spec, "calibrate", cfg)
+        key = stage_hash(self.spec, "calibrate", cfg)
         path = self.out / "calibration.json"
         if (hit := cached_stage(path, key)) is not None and Path(hit["artifact"]).exists():
             self.reused.append("calibrate")
@@ -160,7 +182,7 @@ class Pipeline:
         from validation.studies.fidelity import ValidationConfig, make_levels, run_validation
 
         cfg = ValidationConfig(points=self.config.points)
-        key = _key(self.spec, "validate", cfg, _file_hash(artifact))
+        key = stage_hash(self.spec, "validate", cfg, file_hash(artifact))
         path = self.out / "validate.json"
         if (hit := cached_stage(path, key)) is not None:
             self.reused.append("validate")
@@ -173,13 +195,14 @@ class Pipeline:
         write_json(path, with_key(report.to_dict(), key))
         return report
 
-    def train(self, artifact: str, prior: Prior, seed: int) -> TrainRun:
-        from fidelity_levels.reduced import ReducedModel
+    def train(self, artifact: str, prior: Prior, seed: int, variant: str = "reduced") -> TrainRun:
+        """One training run on `variant`'s level (see `VARIANTS`); `artifact` is the level's artifact (unused for
+        pcc: the key and the level come from the arm alone)."""
         from training.runner import train
 
-        cfg = self.train_config(prior, seed)
-        directory = self.out / "policies" / f"{policy_name(prior)}-s{seed}"
-        key = _key(self.spec, "train", cfg, _file_hash(artifact))
+        cfg = self.train_config(prior, seed, variant)
+        directory = self.out / "policies" / run_name(prior, seed, variant)
+        key = stage_hash(self.spec, "train", variant, cfg, file_hash(artifact) if variant != "pcc" else None)
         path = directory / "pipeline_stage.json"
         if (hit := cached_stage(path, key)) is not None and (directory / "policy.json").exists():
             self.reused.append(f"train {directory.name}")
@@ -188,22 +211,53 @@ class Pipeline:
             import shutil
 
             shutil.rmtree(directory)
-        self.log(f"[train] {directory.name}: {cfg.num_iterations * cfg.steps_per_iteration:,} env steps on reduced ...")
-        level = ReducedModel.load(artifact, self.spec).to(self.config.device)
+        level = self.level(variant, artifact)
+        steps = cfg.num_iterations * cfg.steps_per_iteration
+        self.log(f"[train] {directory.name}: {steps:,} env steps on {level.name} ...")
         result = train(level, cfg, directory, spec=self.spec, device=self.config.device)
         document = {**result.summary_json(), "directory": str(directory), "curve": result.curve}
         write_json(path, with_key(document, key))
         return TrainRun.from_json(with_key(document, key))
 
-    def train_config(self, prior: Prior, seed: int) -> Any:
-        """The `TrainConfig` of one run: defaults, with this pipeline's prior, seed, budget and environments."""
-        from training.config import RunnerConfig, TrainConfig
+    def level(self, variant: str, artifact: str) -> Any:
+        """The training level of a variant: PCC, the static reduced model, or the dynamic one (`artifact`)."""
+        if variant == "pcc":
+            from fidelity_levels import PCCModel
 
+            return PCCModel(self.spec)
+        if variant == "reduced":
+            from fidelity_levels.reduced import ReducedModel
+
+            return ReducedModel.load(artifact, self.spec).to(self.config.device)
+        from fidelity_levels.reduced_time import ReducedTimeModel
+
+        return ReducedTimeModel.load(artifact, self.spec, map_location=self.config.device)
+
+    def train_config(self, prior: Prior, seed: int, variant: str = "reduced") -> Any:
+        """The `TrainConfig` of one run: defaults, with this pipeline's prior, seed, budget and environments; the
+        held-out evaluations geometrically spaced (within 10 %), so that steps-to-threshold is resolved."""
+        from training.config import RandomisationConfig, RunnerConfig, TrainConfig
+
+        if variant not in VARIANTS:
+            raise ValueError(f"unknown training variant {variant!r}; variants: {', '.join(VARIANTS)}")
+        c = self.config
         base = TrainConfig()
-        steps = self.config.rrl_steps if prior == "ik" else self.config.rl_steps
-        cfg = dataclasses.replace(
-            base, env=dataclasses.replace(base.env, prior=prior), total_env_steps=steps, seed=seed
-        )
+        budgets = {
+            "reduced": (c.rrl_steps, c.rl_steps),
+            "pcc": (c.pcc_rrl_steps, c.pcc_rl_steps),
+            "time": (c.time_rrl_steps, c.time_rl_steps),
+            "time_rand": (c.time_rrl_steps, c.time_rl_steps),
+        }
+        env = dataclasses.replace(base.env, prior=prior)
+        if variant in ("time", "time_rand"):
+            env = dataclasses.replace(
+                env,
+                control_period=float(self.spec.control.period),
+                moving_target=c.time_moving_target,
+                randomisation=RandomisationConfig() if variant == "time_rand" else None,
+            )
+        steps = budgets[variant][0 if prior == "ik" else 1]
+        cfg = dataclasses.replace(base, env=env, total_env_steps=steps, seed=seed, eval_ratio=EVAL_RATIO)
         # checkpoints spread over the run, for the FE learning curve
         interval = max(1, cfg.num_iterations // max(self.config.fe_checkpoints, 1))
         return dataclasses.replace(cfg, runner=dataclasses.replace(RunnerConfig(), save_interval=interval))
@@ -215,13 +269,13 @@ class Pipeline:
         from validation.studies.policies import load_policies
 
         cfg = EvaluationConfig(points=self.config.points)
-        key = _key(
+        key = stage_hash(
             self.spec,
             "evaluate",
             cfg,
-            _file_hash(artifact),
+            file_hash(artifact),
             sorted(policy_dirs.items()),
-            [_file_hash(Path(d) / "policy.json") for d in policy_dirs.values()],
+            [file_hash(Path(d) / "policy.json") for d in policy_dirs.values()],
         )
         path = self.out / "evaluate.json"
         if (hit := cached_stage(path, key)) is not None:
@@ -236,64 +290,15 @@ class Pipeline:
         write_json(path, with_key(report.to_dict(), key))
         return report
 
-    def time_config(self) -> Any:
-        """The `TimeEvaluationConfig` of this pipeline's sizes."""
-        from validation.studies.time_evaluation import LAP_TIMES, TimeEvaluationConfig
-
-        c = self.config
-        base = TimeEvaluationConfig()
-        return dataclasses.replace(
-            base,
-            points=base.points if c.time_points is None else c.time_points,
-            budget=base.budget if c.time_budget is None else c.time_budget,
-            payloads=base.payloads if c.time_payloads is None else tuple(c.time_payloads),
-            lap_times=LAP_TIMES if c.time_laps is None else tuple(c.time_laps),
-            control_hz=None if c.time_rates is None else tuple(c.time_rates),
-            effects_budget=c.time_effects_budget,
-        )
-
-    def evaluate_time(self, policy_dirs: dict[str, str]) -> dict[str, Any]:
-        """Every controller on the static FE and on the FE in time (`softarm evaluate --time`); its JSON."""
-        from validation.reporting.time_evaluation import plot_time_convergence, plot_time_tracking
-        from validation.studies.policies import load_policies
-        from validation.studies.time_evaluation import evaluate_in_time
-
-        cfg = self.time_config()
-        key = _key(
-            self.spec,
-            "evaluate_time",
-            cfg,
-            sorted(policy_dirs.items()),
-            [_file_hash(Path(d) / "policy.json") for d in policy_dirs.values()],
-        )
-        path = self.out / "evaluate_time.json"
-        if (hit := cached_stage(path, key)) is not None:
-            self.reused.append("evaluate_time")
-            return {k: v for k, v in hit.items() if k != "stage_key"}
-        self.log("[evaluate in time] IK, Jacobian closed loop, RRL and RL on the static FE and the FE in time ...")
-        policies = load_policies(list(policy_dirs.values()), self.spec)
-
-        def progress(done: int, total: int, simulated: float) -> None:
-            if done == total or done % max(total // 10, 1) == 0:
-                self.log(f"  {done}/{total} episodes, {simulated:.0f} s simulated")
-
-        report = evaluate_in_time(self.spec, policies, cfg, progress=progress)
-        if "moving" in cfg.tasks:
-            plot_time_tracking(report, self.figures / "time_tracking.png")
-        if "points" in cfg.tasks:
-            plot_time_convergence(report, self.figures / "time_convergence.png")
-        document = report.to_dict()
-        write_json(path, with_key(document, key))
-        return document
-
     def fe_curve(self, run: TrainRun) -> FECurve:
         """Held-out MAE on the FE model of each saved checkpoint of one run (env steps, MAE [mm])."""
+        from training.checkpoint import checkpoint_env_steps
         from training.evaluation import held_out_tasks
         from training.policy import build_actor, load_policy
 
         directory = Path(run.directory)
         path = directory / "fe_curve.json"
-        key = _key(
+        key = stage_hash(
             self.spec, "fe_curve", run.stage_key, self.config.fe_eval_targets_per_payload, self.config.fe_checkpoints
         )
         if (hit := cached_stage(path, key)) is not None:
@@ -315,7 +320,7 @@ class Pipeline:
             actor.load_state_dict(load_tensors(ckpt)["actor_state_dict"])  # tensors only: rsl-rl's own files
             policy.actor = actor.eval()
             res = policy.rollout(mdp, tasks)
-            curve.append(CheckpointMAE(it, it * policy.config.steps_per_iteration, res.mae_mm))
+            curve.append(CheckpointMAE(it, checkpoint_env_steps(it, policy.config.steps_per_iteration), res.mae_mm))
             self.log(f"  {directory.name}: checkpoint {it} on FE: {res.mae_mm:.2f} mm")
         result = FECurve(curve, key)
         write_json(path, result.to_json())
@@ -337,12 +342,32 @@ class Pipeline:
         first = {policy_name(prior): rs[0].directory for prior, rs in runs.items()}
         evaluation = self.evaluate(cal.artifact, first)
         in_time = self.evaluate_time(first)
+        time_cal: dict[str, Any] = {}
+        ladder: list[dict[str, Any]] = []
+        gaps: list[dict[str, Any]] = []
+        efficiency_time: dict[str, Any] = {}
+        if self.config.ladder:
+            time_cal = self.calibrate_time(cal.artifact)
+            artifacts = {"reduced": cal.artifact, "pcc": cal.artifact, "time": time_cal["artifact"]}
+            artifacts["time_rand"] = artifacts["time"]
+            seed = self.config.seeds[0]
+            more = {v: {p: self.train(artifacts[v], p, seed, v) for p in PRIORS} for v in ("pcc", "time", "time_rand")}
+            groups = {"reduced": self.ladder_variant("reduced", cal.artifact, first, in_time)}
+            for v, rs in more.items():
+                dirs = {policy_name(p): r.directory for p, r in rs.items()}
+                groups[v] = self.ladder_variant(v, artifacts[v], dirs, in_time)
+            ladder, gaps = self.ladder(groups)
+            efficiency_time = self.efficiency_time(more["time"])
         self.log("[efficiency] checkpoints of every run on the FE model ...")
         fe_curves: dict[str, list[FECurve]] = {p: [self.fe_curve(r) for r in rs] for p, rs in runs.items()}
         summary = PipelineSummary(
             table1=evaluation.rows,
             gap=evaluation.gap,
             time_evaluation=in_time,
+            calibration_time={k: v for k, v in time_cal.items() if k not in ("stage_key", "law")},
+            ladder=ladder,
+            gap_time_mm=gaps,
+            efficiency_time=efficiency_time,
             efficiency=EfficiencySummary.of(runs, fe_curves),
             verify_passed=bool(verify.passed),
             calibration_holdout_mae_mm=cal.reduced_holdout_mae_mm,
@@ -368,9 +393,3 @@ class Pipeline:
 def _iteration(path: Path) -> int:
     stem = path.stem.removeprefix("model_")
     return int(stem) if stem.isdigit() else -1
-
-
-def _file_hash(path: str | Path) -> str:
-    """16 hex digits of the SHA-256 of a file, or of every file under a folder (names and bytes)."""
-    p = Path(path)
-    return sha256_files(sorted(p.rglob("*")) if p.is_dir() else [p])[:16]

@@ -15,7 +15,14 @@ from typing import Any
 
 import numpy as np
 
-from training.efficiency import first_crossings, steps_ratio_rrl_over_rl, threshold_key
+from softarm_fem.provenance import sha256_bytes, sha256_files
+from training.efficiency import (
+    crossing_intervals,
+    first_crossings,
+    ratio_interval,
+    steps_ratio_rrl_over_rl,
+    threshold_key,
+)
 from validation.paper import EFFICIENCY_THRESHOLDS_MM, TARGET_MAE_MM
 from validation.studies.evaluation import GapRow, TrackingRow
 from validation.studies.fidelity import BudgetRow, ErrorRow
@@ -30,6 +37,18 @@ def cached_stage(path: Path, key: str) -> dict[str, Any] | None:
     except json.JSONDecodeError:
         return None
     return data if data.get("stage_key") == key else None
+
+
+def stage_hash(spec: Any, *parts: Any) -> str:
+    """A stage's key: 16 hex digits of the SHA-256 of the arm's hash and the stage's settings (their reprs)."""
+    text = json.dumps([spec.spec_hash, *[repr(p) for p in parts]], sort_keys=True)
+    return sha256_bytes(text.encode())[:16]
+
+
+def file_hash(path: str | Path) -> str:
+    """16 hex digits of the SHA-256 of a file, or of every file under a folder (names and bytes)."""
+    p = Path(path)
+    return sha256_files(sorted(p.rglob("*")) if p.is_dir() else [p])[:16]
 
 
 def with_key(document: dict[str, Any], key: str) -> dict[str, Any]:
@@ -65,6 +84,11 @@ class TrainRun:
     def crossings(self) -> dict[str, int | None]:
         """Env steps of the first learning-curve row at or below each efficiency threshold (None: never reached)."""
         return _as_steps(first_crossings(self.curve, EFFICIENCY_THRESHOLDS_MM))
+
+    def crossing_intervals(self) -> dict[str, list[int] | None]:
+        """[last evaluated env steps above, first at or below] each efficiency threshold (None: never reached)."""
+        found = crossing_intervals(self.curve, EFFICIENCY_THRESHOLDS_MM)
+        return {k: None if v is None else [int(x) for x in v] for k, v in found.items()}
 
 
 @dataclass(frozen=True)
@@ -110,6 +134,8 @@ class SeedEfficiency:
     steps_to_mm_reduced: dict[str, int | None]  # threshold [mm] -> env steps
     steps_to_mm_fem: dict[str, int | None]
     final_fem_mae_mm: float | None  # [mm] last checkpoint on FE
+    # threshold [mm] -> [lo, hi] env steps on the reduced model: the crossing lies between these evaluations
+    steps_to_mm_interval_reduced: dict[str, list[int] | None] = field(default_factory=dict)
 
     @staticmethod
     def of(run: TrainRun, fe: FECurve) -> SeedEfficiency:
@@ -121,6 +147,7 @@ class SeedEfficiency:
             steps_to_mm_reduced=run.crossings(),
             steps_to_mm_fem=fe.crossings(),
             final_fem_mae_mm=fe.curve[-1].mae_mm if fe.curve else None,
+            steps_to_mm_interval_reduced=run.crossing_intervals(),
         )
 
 
@@ -157,7 +184,8 @@ class MethodEfficiency:
 
 STEPS_RATIO_NOTE = (
     "steps_ratio_5mm = RRL / RL mean env steps to a held-out MAE of 5 mm on the reduced model; null where either "
-    "never reached 5 mm within its budget (then RL needs more than its whole budget)"
+    "never reached 5 mm within its budget (then RL needs more than its whole budget); steps_ratio_5mm_interval = the "
+    "range of that ratio the evaluations' spacing allows (each crossing lies between two evaluations)"
 )
 
 
@@ -169,6 +197,7 @@ class EfficiencySummary:
     rl: MethodEfficiency
     steps_ratio_5mm: float | None  # [-] RRL / RL mean env steps to 5 mm on the reduced model
     note: str = STEPS_RATIO_NOTE
+    steps_ratio_5mm_interval: list[float] | None = None  # [-] [lowest, highest] ratio the crossing intervals allow
 
     @staticmethod
     def of(runs: dict[str, list[TrainRun]], fe_curves: dict[str, list[FECurve]]) -> EfficiencySummary:
@@ -184,7 +213,11 @@ class EfficiencySummary:
             [s.steps_to_mm_reduced[key] for s in methods["ik"].seeds],
             [s.steps_to_mm_reduced[key] for s in methods["none"].seeds],
         )
-        return EfficiencySummary(methods["ik"], methods["none"], ratio)
+        interval = ratio_interval(
+            [s.steps_to_mm_interval_reduced.get(key) for s in methods["ik"].seeds],
+            [s.steps_to_mm_interval_reduced.get(key) for s in methods["none"].seeds],
+        )
+        return EfficiencySummary(methods["ik"], methods["none"], ratio, steps_ratio_5mm_interval=interval)
 
     def method(self, name: str) -> MethodEfficiency:
         """The efficiency of "rrl" or "rl"."""
@@ -195,6 +228,7 @@ class EfficiencySummary:
             "rrl": self.rrl.to_json(),
             "rl": self.rl.to_json(),
             "steps_ratio_5mm": self.steps_ratio_5mm,
+            "steps_ratio_5mm_interval": self.steps_ratio_5mm_interval,
             "note": self.note,
         }
 
@@ -205,6 +239,7 @@ class EfficiencySummary:
             MethodEfficiency.from_json(data["rl"]),
             data.get("steps_ratio_5mm"),
             data.get("note", STEPS_RATIO_NOTE),
+            data.get("steps_ratio_5mm_interval"),
         )
 
 
@@ -225,6 +260,10 @@ class PipelineSummary:
     wall_s: float  # [s]
     versions: dict[str, str | None]  # package -> installed version, None where not installed
     time_evaluation: dict[str, Any] = field(default_factory=dict)  # `TimeReport.to_dict()` of the evaluation in time
+    calibration_time: dict[str, Any] = field(default_factory=dict)  # calibration_time.json of the dynamic model
+    ladder: list[dict[str, Any]] = field(default_factory=list)  # `validation.studies.ladder.LadderRow`s
+    gap_time_mm: list[dict[str, Any]] = field(default_factory=list)  # `validation.studies.ladder.GapTimeRow`s
+    efficiency_time: dict[str, Any] = field(default_factory=dict)  # RRL vs RL steps to 5 mm on the FE in time
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -241,6 +280,10 @@ class PipelineSummary:
             "wall_s": self.wall_s,
             "versions": self.versions,
             "time_evaluation": self.time_evaluation,
+            "calibration_time": self.calibration_time,
+            "ladder": self.ladder,
+            "gap_time_mm": self.gap_time_mm,
+            "efficiency_time": self.efficiency_time,
         }
 
     @staticmethod
@@ -259,6 +302,10 @@ class PipelineSummary:
             wall_s=data["wall_s"],
             versions=data["versions"],
             time_evaluation=data.get("time_evaluation", {}),
+            calibration_time=data.get("calibration_time", {}),
+            ladder=data.get("ladder", []),
+            gap_time_mm=data.get("gap_time_mm", []),
+            efficiency_time=data.get("efficiency_time", {}),
         )
 
 
@@ -271,5 +318,7 @@ __all__ = [
     "SeedEfficiency",
     "TrainRun",
     "cached_stage",
+    "file_hash",
+    "stage_hash",
     "with_key",
 ]

@@ -14,6 +14,7 @@ from training.config import (
     EnvConfig,
     ModelConfig,
     PPOConfig,
+    RandomisationConfig,
     RewardConfig,
     RunnerConfig,
     TrainConfig,
@@ -92,6 +93,15 @@ def test_iterations_cover_the_budget():
         (RunnerConfig, {"save_interval": 0}, "save_interval = 0 iterations must be an integer >= 1 iterations"),
         (TrainConfig, {"total_env_steps": 0}, "total_env_steps = 0 steps must be an integer >= 1 steps"),
         (TrainConfig, {"eval_interval": True}, "eval_interval = True iterations must be an integer >= 1 iterations"),
+        (TrainConfig, {"eval_ratio": 1.0}, "eval_ratio = 1.0 must be a finite number > 1"),
+        (EnvConfig, {"control_period": 0.0}, "control_period = 0.0 s must be a finite number > 0 s"),
+        (EnvConfig, {"observation": "full"}, "observation = 'full' is not one of ('paper', 'extended')"),
+        (
+            RandomisationConfig,
+            {"noise": (1e-3, 0.0)},
+            "randomisation.noise[1] = 0.0 m must be a finite number >= 0.001",
+        ),
+        (RandomisationConfig, {"payload_error": -0.1}, "randomisation.payload_error = -0.1 kg must be a finite"),
     ],
 )
 def test_configs_refuse_bad_values_when_built(config, change, message):

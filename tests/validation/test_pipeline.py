@@ -40,6 +40,10 @@ SMOKE = dataclasses.replace(
     time_laps=(("circle", 1.0), ("viviani", 1.0)),
     time_rates=(10.0,),
     time_effects_budget=False,
+    pcc_rrl_steps=3_000,
+    pcc_rl_steps=3_000,
+    time_rrl_steps=3_000,
+    time_rl_steps=3_000,
 )
 """Every stage for real at the smallest size that still exercises it (a few PPO iterations per method)."""
 
@@ -97,13 +101,46 @@ def test_pipeline_end_to_end(quick_run):
     }
 
 
+def test_the_ladder_has_every_training_level_on_both_plants_and_the_gap_in_time(quick_run):
+    _, summary = quick_run
+    keys = {"train_level", "randomised", "policy", "eval_plant", "trajectory", "payload_g", "mae_mm"}
+    assert all(set(r) == keys for r in summary.ladder)
+    cells = {(r["train_level"], r["randomised"], r["policy"], r["eval_plant"]) for r in summary.ladder}
+    trained = {("pcc", False), ("reduced", False), ("reduced_time", False), ("reduced_time", True)}
+    assert cells == {
+        (lv, rand, p, e) for lv, rand in trained for p in ("rrl", "rl") for e in ("fem_static", "fem_time")
+    } | {(None, False, p, e) for p in ("jacobian_closed_loop", "ik_open_loop") for e in ("fem_static", "fem_time")}
+    assert {r["payload_g"] for r in summary.ladder} == {200.0} and all(r["mae_mm"] > 0 for r in summary.ladder)
+    # a gap for every trained policy, trajectory and payload; it is its fem_time cell minus its own level's MAE
+    assert {(g["policy"], g["train_level"], g["randomised"], g["trajectory"]) for g in summary.gap_time_mm} == {
+        (p, lv, rand, t) for lv, rand in trained for p in ("rrl", "rl") for t in ("circle", "viviani")
+    }
+    fem_time = {(r["policy"], r["train_level"], r["randomised"], r["trajectory"]): r["mae_mm"] for r in summary.ladder
+                if r["eval_plant"] == "fem_time"}  # fmt: skip
+    for g in summary.gap_time_mm:
+        assert g["gap_mm"] == pytest.approx(fem_time[(g["policy"], g["train_level"], g["randomised"], g["trajectory"])]
+                                            - g["train_mae_mm"])  # fmt: skip
+    eff = summary.efficiency_time
+    assert {"rrl_steps_to_5mm", "rl_steps_to_5mm"} <= set(eff)
+    for name in ("rrl", "rl"):
+        interval = eff[f"{name}_steps_to_5mm"]
+        assert interval is None or 0 <= interval[0] <= interval[1] <= eff["budgets"][name]
+        assert eff["runs"][name]["evaluated"], "no checkpoint was simulated on the FE in time"
+    assert summary.calibration_time["fe_transients"] > 0 and "heldout_mae_mm" in summary.calibration_time
+
+
 def test_report_opens_with_the_headline_and_keeps_verification_for_the_appendix(quick_run):
     out, summary = quick_run
     report = (out / "report.md").read_text()
     sections = [line for line in report.splitlines() if line.startswith("## ")]
     assert sections[0] == "## Headline"
-    assert sections[1].startswith("## 1. The fidelity ladder and Table 1")
-    assert sections[2].startswith("## 2. Sim-to-sim gap")
+    assert sections[1] == "## The fidelity ladder of training (headline table)"
+    assert sections[2].startswith("## 1. The fidelity ladder and Table 1")
+    assert sections[3].startswith("## 2. Sim-to-sim gap")
+    ladder = report.split("## The fidelity ladder of training")[1].split("## 1.")[0]
+    for level in ("PCC (static)", "reduced (static)", "reduced in time", "reduced in time, randomised"):
+        assert f"| {level} | rrl |" in ladder and f"| {level} | rl |" in ladder
+    assert "RRL trained in time, on the FE in time" in ladder and "RRL reaches 5 mm on the FE in time" in ladder
     assert sections[-1] == "## Appendix A. Verification cases"
     headline = report.split("## 1.")[0]
     assert f"{summary.calibration_holdout_mae_mm:.3f} mm" in headline and "FE verification: passed" in headline
@@ -123,6 +160,10 @@ def test_rerun_reuses_every_finished_stage_and_recomputes_nothing(quick_run):
         "train rl-s0",
         "evaluate",
         "evaluate_time",
+        "calibrate_time",
+        *(f"train {p}-{v}-s0" for p in ("rrl", "rl") for v in ("pcc", "time", "time-rand")),
+        *(f"ladder {v}" for v in ("reduced", "pcc", "time", "time_rand")),
+        "efficiency_time",
     }
     # a stage that recomputed would have rewritten its JSON, datasets, checkpoints or figures (atomic renames)
     assert _stage_files(out) == before

@@ -14,6 +14,7 @@ import numpy as np
 
 from softarm_fem.provenance import write_atomic
 from validation import paper
+from validation.reporting.ladder import ladder_section
 from validation.reporting.plots import pyplot, save_figure
 from validation.stages import EfficiencySummary, FECurve, PipelineSummary, TrainRun
 from validation.studies.calibration import CalibrationSummary
@@ -119,6 +120,7 @@ def write_report(path: Path, summary: PipelineSummary, verify: VerificationRepor
         "",
     ]
     lines += _headline(summary, verify, cal)
+    lines += ladder_section(summary)
     lines += _ladder_and_table1(summary, cal)
     lines += _gap_section(summary, verify)
     lines += _time_section(summary)
@@ -310,7 +312,7 @@ def _efficiency_section(eff: EfficiencySummary) -> list[str]:
                     f"{s.final_mae_mm:.2f}",
                     _fmt(s.final_fem_mae_mm, 2),
                     f"{s.steps_to_mm_reduced['10'] or 'not reached'}",
-                    f"{s.steps_to_mm_reduced['5'] or 'not reached'}",
+                    _interval(s.steps_to_mm_interval_reduced.get("5"), s.steps_to_mm_reduced["5"]),
                     f"{s.steps_to_mm_fem['5'] or 'not reached'}",
                     f"{s.wall_s:.0f}",
                 ]
@@ -318,13 +320,28 @@ def _efficiency_section(eff: EfficiencySummary) -> list[str]:
     lines += _table(header, rows)
     lines += [
         "",
-        f"RRL / RL env steps to 5 mm on the reduced model: {_fmt(eff.steps_ratio_5mm, 3)} (paper: "
-        f"{paper.RRL_ITERATIONS:,} / {paper.RL_ITERATIONS:,} = {paper.STEPS_RATIO:g}).",
+        f"RRL / RL env steps to 5 mm on the reduced model: {_fmt(eff.steps_ratio_5mm, 3)}"
+        + (
+            f" (between {eff.steps_ratio_5mm_interval[0]:.3f} and {eff.steps_ratio_5mm_interval[1]:.3f}: each "
+            "crossing lies between two held-out evaluations, a factor of at most 1.1 apart)"
+            if eff.steps_ratio_5mm_interval
+            else ""
+        )
+        + f" (paper: {paper.RRL_ITERATIONS:,} / {paper.RL_ITERATIONS:,} = {paper.STEPS_RATIO:g}).",
         "",
         "![fig8](figures/fig8_learning_curves.png)",
         "",
     ]
     return lines
+
+
+def _interval(interval: list[int] | None, point: int | None) -> str:
+    """'lo–hi' env steps of a crossing (or the point alone for an older record; 'not reached')."""
+    if point is None:
+        return "not reached"
+    if not interval or interval[0] == interval[1]:
+        return f"{point}"
+    return f"{interval[0]:,}–{interval[1]:,}"
 
 
 # ---------------------------------------------------------------------------------------------- PCC prior
