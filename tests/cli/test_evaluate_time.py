@@ -77,3 +77,44 @@ def test_bad_time_flags(flags, expected, capsys):
 def test_time_flags_without_time_are_refused(capsys):
     line = one_line_error(["evaluate", "--control-hz", "10"], capsys)
     assert "--control-hz is an option of the evaluation in time; add --time" in line
+
+
+@pytest.fixture(scope="module")
+def policy_in_time(tmp_path_factory):
+    """A real policy trained in time (two PPO iterations on the dynamic reduced model at the arm's 0.1 s period)."""
+    import dataclasses
+    import math
+
+    import torch
+
+    from fidelity_levels.reduced import ReducedModel
+    from fidelity_levels.reduced_time import ModalLaw, ReducedTimeModel
+    from softarm_fem.spec import default_arm
+    from training.config import EnvConfig, ModelConfig, TrainConfig
+    from training.runner import train
+
+    spec = default_arm()
+    law = ModalLaw(float(spec.pressure_bounds[1].max()), 1)
+    with torch.no_grad():
+        law.eig[:, 0] = torch.tensor([math.log(1.2), math.log(1.4)], dtype=torch.float64)
+    env = EnvConfig(num_envs=32, episode_length=8, task_pool_size=64, task_pool_refresh=8, control_period=0.1)
+    cfg = TrainConfig(env=env, actor=ModelConfig(hidden_dims=(16,)), critic=ModelConfig(hidden_dims=(16,)),
+                      total_env_steps=32 * 24 * 2, eval_interval=2, eval_targets_per_payload=2)  # fmt: skip
+    out = tmp_path_factory.mktemp("rrl-time")
+    train(ReducedTimeModel(ReducedModel(spec), law), dataclasses.replace(cfg, seed=1), out)
+    return out
+
+
+def test_a_policy_trained_in_time_is_refused_at_another_rate_before_any_episode(policy_in_time, capsys):
+    line = one_line_error([*TINY, "--policy", str(policy_in_time)], capsys)  # TINY asks for 10 and 5 Hz
+    assert "trained in time at a control period of 0.1 s (10 Hz)" in line and "evaluate it at 10 Hz" in line
+
+
+def test_without_rates_a_policy_trained_in_time_runs_at_its_own(policy_in_time, tmp_path, capsys):
+    argv = ["evaluate", "--time", "--trajectories", "circle", "--payloads", "100", "--tasks", "moving",
+            "--lap-times", "circle=0.3", "--no-effects-budget", "--plants", "fem_time", "--controllers", "rrl",
+            "--workers", "1", "--policy", str(policy_in_time), "--json", str(tmp_path / "t.json")]  # fmt: skip
+    assert main(argv) == 0
+    assert "control at their own rate (10 Hz)" in capsys.readouterr().out
+    rows = json.loads((tmp_path / "t.json").read_text())["rows"]
+    assert {(r["controller"], r["control_hz"]) for r in rows} == {("rrl", 10.0)}

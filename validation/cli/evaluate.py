@@ -300,8 +300,14 @@ def run_time(args: argparse.Namespace) -> int:
     spec = arm_from_args(args)
     config = time_config_from_args(args)
     policies = load_policies(args.policy, spec)
-    episodes = plan_episodes(spec, policies, config)  # checks everything before any worker starts
     out = console()
+    periods = {p.config.env.control_period for p in policies.values()} - {None}
+    if args.control_hz is None and periods:  # a policy trained in time runs at its own rate only
+        config = dataclasses.replace(config, control_hz=tuple(sorted(1.0 / p for p in periods)))
+        out.print(
+            f"policies trained in time: control at their own rate ({', '.join(f'{1 / p:g}' for p in periods)} Hz)"
+        )
+    episodes = plan_episodes(spec, policies, config)  # checks everything before any worker starts
     rates = ", ".join(f"{hz:g}" for hz in config.rates(spec))
     out.print(
         f"{len(episodes)} episodes, {sum(e.simulated_s for e in episodes):.0f} s simulated, control at {rates} Hz"
