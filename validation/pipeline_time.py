@@ -189,35 +189,41 @@ class TimeStages:
         from validation.studies.efficiency_time import time_crossing
 
         c = self.config
+        thresholds = (TARGET_MAE_MM, 10.0)  # 5 mm (the paper's), and 10 mm in case 5 mm is out of both budgets
         key = stage_hash(self.spec, "efficiency_time", sorted((p, r.stage_key) for p, r in runs.items()),
-                   c.time_fe_targets_per_payload)  # fmt: skip
+                         c.time_fe_targets_per_payload, thresholds)  # fmt: skip
         path = self.out / "efficiency_time.json"
         if (hit := cached_stage(path, key)) is not None:
             self.reused.append("efficiency_time")
             return {k: v for k, v in hit.items() if k != "stage_key"}
         self.log("[efficiency in time] checkpoints of the runs in time on the FE in time (bisection to 5 mm) ...")
-        found = {
-            policy_name(prior): time_crossing(
-                run.directory,
-                self.spec,
-                TARGET_MAE_MM,
-                c.time_fe_targets_per_payload,
-                log=lambda s: self.log(f"  {s}"),
-            )
-            for prior, run in runs.items()
-        }
-        document = {
-            "rrl_steps_to_5mm": found["rrl"].interval,
-            "rl_steps_to_5mm": found["rl"].interval,
-            "ratio_interval": ratio_interval([found["rrl"].interval], [found["rl"].interval]),
-            "budgets": {policy_name(p): r.env_steps for p, r in runs.items()},
-            "wall_s": {policy_name(p): r.wall_s for p, r in runs.items()},
-            "runs": {name: f.to_json() for name, f in found.items()},
-            "note": (
-                "[lo, hi] env steps: the first checkpoint found at or below 5 mm held-out MAE on the FE in time and "
-                "the one before it; null: the last checkpoint is above 5 mm (more than the whole budget is needed)"
-            ),
-        }
+        found: dict[float, dict[str, Any]] = {t: {} for t in thresholds}
+        for prior, run in runs.items():
+            cache: dict[int, float] = {}  # one run's checkpoints, simulated once for both thresholds
+            for t in thresholds:
+                found[t][policy_name(prior)] = time_crossing(
+                    run.directory, self.spec, t, c.time_fe_targets_per_payload, log=lambda s: self.log(f"  {s}"),
+                    cache=cache,
+                )  # fmt: skip
+        document: dict[str, Any] = {}
+        for t in thresholds:
+            k = f"{t:g}mm"
+            document[f"rrl_steps_to_{k}"] = found[t]["rrl"].interval
+            document[f"rl_steps_to_{k}"] = found[t]["rl"].interval
+            document[f"ratio_interval_{k}"] = ratio_interval([found[t]["rrl"].interval], [found[t]["rl"].interval])
+        document.update(
+            {
+                "budgets": {policy_name(p): r.env_steps for p, r in runs.items()},
+                "wall_s": {policy_name(p): r.wall_s for p, r in runs.items()},
+                "runs": {name: f.to_json() for name, f in found[TARGET_MAE_MM].items()},
+                "runs_10mm": {name: f.to_json() for name, f in found[10.0].items()},
+                "note": (
+                    "[lo, hi] env steps: the first checkpoint found at or below the threshold's held-out MAE on the FE "
+                    "in time and the one before it; null: the last checkpoint is above it (more than the whole "
+                    "budget is needed)"
+                ),
+            }
+        )
         write_json(path, with_key(document, key))
         return document
 

@@ -37,7 +37,22 @@ def run(args: argparse.Namespace) -> int:
         f"{summary.calibration_holdout_mae_mm:.3f} mm;  RRL/RL env steps to 5 mm: "
         + ("not reached by every run" if ratio is None else f"{ratio:.3f} (paper: {paper.STEPS_RATIO:g})")
     )
+    line = time_verdict(summary.ladder)
+    if line:
+        out.print(line)
     return 0 if summary.verify_passed else 1
+
+
+def time_verdict(ladder: list[dict]) -> str:
+    """One line: RRL's MAE range on the FE in time by training level (moving targets, 0-300 g)."""
+    parts = []
+    for level, randomised, label in (("reduced", False, "static"), ("reduced_time", False, "in time"),
+                                     ("reduced_time", True, "in time, randomised")):  # fmt: skip
+        mae = [r["mae_mm"] for r in ladder if (r["train_level"], r["randomised"], r["policy"], r["eval_plant"])
+               == (level, randomised, "rrl", "fem_time") and r["mae_mm"] is not None]  # fmt: skip
+        if mae:
+            parts.append(f"trained {label} {min(mae):.1f}-{max(mae):.1f} mm")
+    return "RRL on the FE in time (moving targets): " + ";  ".join(parts) if parts else ""
 
 
 def interrupted(args: argparse.Namespace) -> str:

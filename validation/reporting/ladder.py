@@ -151,24 +151,30 @@ def _paired_better(rows: list[dict[str, Any]]) -> bool:
 
 
 def _efficiency_line(eff: dict[str, Any]) -> str:
-    rrl, rl, ratio = eff.get("rrl_steps_to_5mm"), eff.get("rl_steps_to_5mm"), eff.get("ratio_interval")
-    target = paper.TARGET_STEPS_RATIO
+    """RRL vs RL env steps on the FE in time: the target at 5 mm, and the same comparison at 10 mm."""
+    target = paper.STEPS_RATIO
 
     def steps(interval: list[int] | None, name: str) -> str:
         if interval is None:
             return f"{name} not within its {eff['budgets'][name]:,} steps"
         return f"{name} in {interval[0]:,}–{interval[1]:,} steps"
 
-    head = f"- RRL reaches 5 mm on the FE in time in ≤ {target:g} of RL's env steps: "
-    detail = f"({steps(rrl, 'rrl')}, {steps(rl, 'rl')})."
-    if ratio is not None:
-        verdict = "met" if ratio[1] <= target else "MISSED" if ratio[0] > target else "undecided"
-        return head + f"{verdict}, ratio {ratio[0]:.3f}–{ratio[1]:.3f} " + detail
-    if rrl is not None and rl is None:
-        bound = rrl[1] / eff["budgets"]["rl"]
-        verdict = "met" if bound <= target else "not measurable"
-        return head + f"{verdict} (ratio below {bound:.3f}: RL needs more than its budget) " + detail
-    return head + "not measurable " + detail
+    def verdict(k: str) -> str:
+        rrl, rl, ratio = eff.get(f"rrl_steps_to_{k}"), eff.get(f"rl_steps_to_{k}"), eff.get(f"ratio_interval_{k}")
+        detail = f"({steps(rrl, 'rrl')}, {steps(rl, 'rl')})"
+        if ratio is not None:
+            word = "met" if ratio[1] <= target else "MISSED" if ratio[0] > target else "undecided"
+            return f"{word}, ratio {ratio[0]:.3f}–{ratio[1]:.3f} {detail}"
+        if rrl is not None and rl is None:
+            bound = rrl[1] / eff["budgets"]["rl"]
+            word = "met" if bound <= target else "not measurable"
+            return f"{word}: ratio below {bound:.3f}, RL needs more than its budget {detail}"
+        return f"not measurable {detail}"
+
+    line = f"- RRL reaches 5 mm on the FE in time in ≤ {target:g} of RL's env steps: {verdict('5mm')}."
+    if "rrl_steps_to_10mm" in eff:
+        line += f" At 10 mm: {verdict('10mm')}."
+    return line
 
 
 __all__ = ["TARGET_PIPELINE_MIN", "TARGET_TIME_GAP_MM", "TARGET_TIME_MAE_MM", "ladder_section", "time_targets"]

@@ -236,6 +236,7 @@ def time_crossing(
     log: Callable[[str], None] | None = None,
     steps: int | None = None,
     seed: int = 0,
+    cache: dict[int, float] | None = None,
 ) -> TimeCrossing:
     """The env steps at which a run trained in time first reaches `threshold_mm` on the FE arm in time.
 
@@ -253,6 +254,8 @@ def time_crossing(
         log: Called with one line per checkpoint simulated.
         steps: Control steps per episode; default the policy's episode length.
         seed: Sensor noise seed (see `fe_time_mae`).
+        cache: env steps -> MAE [mm] of checkpoints already simulated with these settings (searches for several
+            thresholds of one run share it, so no checkpoint is simulated twice); updated in place.
 
     Raises:
         SoftarmInputError: not a policy directory of this arm, a policy trained statically, no saved checkpoint,
@@ -282,12 +285,17 @@ def time_crossing(
     tasks = Tasks(held_out.targets, held_out.payloads, held_out.start_pressures)  # fixed targets
     by_steps = {checkpoint_env_steps(it, policy.config.steps_per_iteration): (it, path) for it, path in saved}
 
+    known = {} if cache is None else cache
+
     def mae_of(env_steps: int) -> float:
+        if env_steps in known:
+            return known[env_steps]
         it, path = by_steps[env_steps]
         state = load_tensors(path)["actor_state_dict"]  # tensors only: rsl-rl's own files
         mae = fe_time_mae(policy, state, spec, tasks, steps, fe_settings, seed)
         if log is not None:
             log(f"  {directory.name}: checkpoint {it} ({env_steps} env steps) on the FE arm in time: {mae:.2f} mm")
+        known[env_steps] = mae
         return mae
 
     interval, maes = bisect_crossing(sorted(by_steps), mae_of, float(threshold_mm))
