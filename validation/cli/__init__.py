@@ -16,7 +16,8 @@ from softarm_fem.errors import SoftarmInputError
 from validation.cli._common import SoftarmParser, positive_int
 
 COMMAND_MODULES = [
-    "info", "ik", "workspace", "verify", "validate", "calibrate", "train", "evaluate", "pipeline", "bench",
+    "info", "ik", "workspace", "verify", "validate", "calibrate", "measure", "identify", "train", "evaluate",
+    "pipeline", "bench",
 ]  # fmt: skip
 """Subcommand modules of `validation.cli`, in the order `softarm --help` lists them. A module defines
 `register(subparsers)` and may define `interrupted(args) -> str`: where an interrupted run stopped and how to go on."""

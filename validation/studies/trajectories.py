@@ -17,12 +17,15 @@ arm axis at two heights (t = +-pi) — the 3D character the paper tests.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Protocol
 
 import numpy as np
 
 from softarm_fem.errors import SoftarmInputError
 from validation.paper import TRAJECTORY_POINTS
+from validation.studies.measurements import TIP_COLUMNS, read_csv_table
+from validation.units import MM
 
 N_POINTS = TRAJECTORY_POINTS  # paper §3.2: 50 uniformly selected points per trajectory
 
@@ -95,3 +98,15 @@ def representative_targets() -> np.ndarray:
     viv = viviani()
     nearest_axis = int(np.argmin(np.hypot(viv[:, 0], viv[:, 1])))
     return np.vstack([circle()[[0]], viv[[0]], viv[[nearest_axis]]])
+
+
+def load_targets(path: str | Path) -> np.ndarray:
+    """Target points (K, 3) [m] from a CSV file with the header `x_mm,y_mm,z_mm` (any column order; `#` lines are
+    comments), one point per row, in the world frame of the arm (docs/measurements.md).
+
+    Raises:
+        SoftarmInputError: naming the file, the line and the column: the file is missing, empty or has no rows, a
+            column is missing, unknown or in another unit (`x_m`), or a value is not a finite number.
+    """
+    table = read_csv_table(path, dict.fromkeys(TIP_COLUMNS, "length"), what="target file")
+    return np.stack([table.columns[name] for name in TIP_COLUMNS], axis=1) * MM

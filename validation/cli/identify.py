@@ -1,0 +1,156 @@
+"""`softarm identify`: the FE model's physical parameters fitted to a measurement CSV; writes the identified arm
+(TOML), the report (JSON) and the held-out residual figure.
+
+Exit status 0; 1 if the least squares stopped at its evaluation limit before converging (the files are written,
+and the arm file says so); 2 for a bad flag or a bad file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from softarm_fem.errors import SoftarmInputError
+from validation.cli._common import add_arm_option, add_json_option, arm_from_args, console, positive_int, table
+
+if TYPE_CHECKING:
+    from rich.console import Console
+
+    from validation.studies.identification import IdentificationResult
+
+ARM_FILE = "identified_arm.toml"
+REPORT_FILE = "identify.json"
+FIGURE_FILE = "residuals.png"
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    from validation.studies.identification import GROUPS, LOSSES, MAX_HOLDOUT
+
+    p = sub.add_parser("identify", help="fit the FE model's physical parameters to measured tips (measurement CSV)")
+    p.add_argument("--data", required=True, metavar="CSV", help="measurement file (softarm measure, or the lab's)")
+    p.add_argument(
+        "--out", required=True, metavar="DIR", help=f"output folder for {ARM_FILE}, {REPORT_FILE}, {FIGURE_FILE}"
+    )
+    p.add_argument(
+        "--parameters",
+        default=None,
+        help="comma-separated parameters to fit (default: all 21); groups: "
+        + ", ".join(GROUPS)
+        + "; single ones: shear_modulus, density, tip_mass, area_scale[k], modulus_scale[k], base_rotation_x/y/z, "
+        "base_position[k]",
+    )
+    p.add_argument(
+        "--holdout", type=float, default=0.2, help=f"share of samples held out, in (0, {MAX_HOLDOUT:g}] (default 0.2)"
+    )
+    p.add_argument("--seed", type=int, default=0, help="seed of the fit / held-out split (default 0)")
+    p.add_argument("--loss", choices=LOSSES, default="linear", help="least-squares loss (default linear)")
+    p.add_argument(
+        "--noise-mm",
+        type=float,
+        default=None,
+        help="measurement noise per coordinate [mm] (default: the arm's sensing.noise); sets the robust loss's scale "
+        "and the identifiability screen before the fit",
+    )
+    p.add_argument("--scheduler", default=None, metavar="ADDR", help="Dask scheduler address, e.g. tcp://host:8786")
+    p.add_argument(
+        "--workers", type=positive_int, default=None, help="local FE worker processes (default: one per core)"
+    )
+    add_arm_option(p)
+    add_json_option(p)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from softarm_fem.provenance import package_versions, sha256_file, write_json
+    from softarm_fem.spec_io import write_arm
+    from validation.cli.calibrate import check_scheduler
+    from validation.studies.identification import (
+        DEFAULT_PARAMETERS,
+        MAX_HOLDOUT,
+        identify,
+        plot_residuals,
+        resolve_parameters,
+    )
+    from validation.studies.measurements import read_measurements
+    from validation.units import MM, to_mm
+
+    parameters = resolve_parameters(args.parameters if args.parameters is not None else DEFAULT_PARAMETERS)
+    if not (0.0 < args.holdout <= MAX_HOLDOUT):
+        raise SoftarmInputError(f"--holdout {args.holdout:g} must be in (0, {MAX_HOLDOUT:g}]")
+    if args.noise_mm is not None and not (math.isfinite(args.noise_mm) and args.noise_mm > 0.0):
+        raise SoftarmInputError(f"--noise-mm {args.noise_mm:g} must be a finite number > 0 mm")
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise SoftarmInputError(f"--out {out} is a file; give a folder for {ARM_FILE}, {REPORT_FILE}, {FIGURE_FILE}")
+    if args.scheduler is not None:
+        check_scheduler(args.scheduler)
+    spec = arm_from_args(args)
+    data = read_measurements(args.data, spec)
+    term = console()
+    result = identify(
+        spec,
+        data,
+        parameters,
+        holdout_fraction=args.holdout,
+        seed=args.seed,
+        loss=args.loss,
+        noise=None if args.noise_mm is None else args.noise_mm * MM,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        log=lambda line: term.print(line, soft_wrap=True),
+    )
+    comments = [
+        "identified by softarm identify: the FE model's parameters fitted to measured tips",
+        f"data: {args.data} (sha256 {sha256_file(args.data)}), {len(data)} samples",
+        f"start arm: {args.arm or 'the embedded default arm'} (hash {spec.spec_hash})",
+        f"fit: {result.n_fit} samples, {result.n_heldout} held out (fraction {args.holdout:g}, seed {args.seed}), "
+        f"loss {result.loss}; residual RMS {to_mm(result.fit_rms):.4f} mm (fit), {to_mm(result.heldout_rms):.4f} mm "
+        "(held out) per coordinate",
+        f"fitted: {', '.join(result.identifiable) or 'none'}",
+        *[f"left at the start value (unidentifiable): {n}: {r}" for n, r in result.unidentifiable.items()],
+        *([] if result.converged else [f"the fit stopped before converging: {result.message}"]),
+        "every other field is the start arm's",
+        f"softarm version: {package_versions().get('softarm') or 'not installed'}",
+    ]
+    out.mkdir(parents=True, exist_ok=True)
+    arm_path = write_arm(out / ARM_FILE, result.spec, comments)
+    report = result.to_json()
+    write_json(out / REPORT_FILE, report)
+    if args.json:
+        write_json(args.json, report)
+    figure = plot_residuals(result, out / FIGURE_FILE)
+    print_report(result, term)
+    term.print(f"wrote {arm_path}, {out / REPORT_FILE}, {figure}", soft_wrap=True)
+    return 0 if result.converged else 1  # a fit that stopped at its evaluation limit is not a result to trust
+
+
+def print_report(result: IdentificationResult, term: Console) -> None:
+    """The parameter table (start, identified, standard error) and a one-line summary."""
+    from validation.units import to_mm
+
+    tab = table(
+        "identified parameters (SI units)",
+        ("parameter", "unit", "start", "identified", "std error", "status"),
+        right=("start", "identified", "std error"),
+    )
+    for e in result.estimates:
+        se = "-" if e.std_error is None else f"{e.std_error:.3g}"
+        tab.add_row(e.name, e.unit, f"{e.start:.6g}", f"{e.value:.6g}", se, "fitted" if e.identifiable else "left")
+    term.print(tab)
+    for name, reason in result.unidentifiable.items():
+        term.print(f"left at its start value: {name}: {reason}", soft_wrap=True)
+    worst = max((r.max for r in result.heldout_by_payload), default=float("nan"))
+    term.print(
+        f"{len(result.identifiable)} of {len(result.estimates)} parameters identified; residual RMS "
+        f"{to_mm(result.fit_rms):.3f} mm on {result.n_fit} fit samples, {to_mm(result.heldout_rms):.3f} mm on "
+        f"{result.n_heldout} held out (max {to_mm(worst):.3f} mm); {result.fe_solves} FE solves in "
+        f"{result.wall_s:.0f} s" + ("" if result.converged else f"; the fit did not converge: {result.message}"),
+        soft_wrap=True,
+    )
+
+
+def interrupted(args: argparse.Namespace) -> str:
+    """What an interrupted identification left: nothing (the files are written once the fit is done)."""
+    return f"nothing was written to {args.out} (its files are written once the fit is done)"

@@ -1,0 +1,63 @@
+"""Identification of the FE ground truth's physical parameters from measured tips (`softarm identify`).
+
+A lab's arm differs from its description by 5-20 % (silicone modulus, chamber areas, tip mass, mounting). `identify`
+fits the FE model's parameters to measured static tips by nonlinear least squares and reports, for each parameter,
+its standard error or why the data cannot determine it (the parameter then keeps its start value).
+
+What static tips can and cannot separate (the chamber law p A_c = mu A_w (lambda - lambda^-3), softarm_fem.chamber;
+the beam stiffnesses ~ mu, softarm_fem.sections; loads m g):
+
+- The actuation sees each chamber's area_scale / (mu modulus_scale) only; the modulus scale is separated from the area
+  scale only by the bending stiffness, a module's stretch-weighted mean of its three wall moduli (weakly).
+- Statics depend on the loads only through load / stiffness: scaling mu, every area scale, the density and the
+  tip load (payload + tip_mass) by one factor leaves every tip unchanged (the actuation keeps area / mu, the sag keeps
+  load / stiffness). Only a known mass breaks the symmetry: the connector (30 g of ~0.8 kg) and, above all, the
+  payload. With data at two or more payloads the known payload difference fixes the absolute stiffness; at a single
+  payload mu, the density and the area scales are determined only through the connector mass, poorly.
+- The base position is a plain offset of every tip, the mounting angles a rotation about the base (which, unlike a
+  rigid rotation, also tilts gravity relative to the arm): both separable.
+
+Modules: `parameters` (what can be fitted, and the least-squares variables), `identifiability` (standard errors,
+correlations, singular values; which parameters are unidentifiable), `fit` (`identify`), `result`
+(`IdentificationResult`), `figure` (the held-out residual plot).
+"""
+
+from .figure import plot_residuals
+from .fit import FD_STEP, LOSSES, MAX_HOLDOUT, identify
+from .identifiability import NULL_RATIO, SE_THRESHOLD, Statistics, Verdict, select, statistics
+from .parameters import (
+    DEFAULT_PARAMETERS,
+    GROUPS,
+    PARAMETERS,
+    Parameter,
+    apply_values,
+    resolve_parameters,
+    rotation_angles,
+    valid_names,
+)
+from .result import IdentificationResult, ParameterEstimate, PayloadResidual
+
+__all__ = [
+    "DEFAULT_PARAMETERS",
+    "FD_STEP",
+    "GROUPS",
+    "LOSSES",
+    "MAX_HOLDOUT",
+    "NULL_RATIO",
+    "PARAMETERS",
+    "SE_THRESHOLD",
+    "IdentificationResult",
+    "Parameter",
+    "ParameterEstimate",
+    "PayloadResidual",
+    "Statistics",
+    "Verdict",
+    "apply_values",
+    "identify",
+    "plot_residuals",
+    "resolve_parameters",
+    "rotation_angles",
+    "select",
+    "statistics",
+    "valid_names",
+]

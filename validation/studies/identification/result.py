@@ -1,0 +1,167 @@
+"""What `identify` returns: the identified arm, every parameter with its standard error or the reason it was left at
+its start value, the residuals on the fit and the held-out split, and the identifiability statistics."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from softarm_fem.spec import ArmSpec
+from validation.units import to_mm
+
+
+@dataclass(frozen=True)
+class ParameterEstimate:
+    """One parameter after identification.
+
+    An unidentifiable parameter keeps its start value and has no standard error; `reason` says why.
+    """
+
+    name: str
+    unit: str  # SI unit of start, value and std_error
+    start: float  # [unit] in the start arm
+    value: float  # [unit] in the identified arm
+    std_error: float | None  # [unit] linearised standard error; None where unidentifiable
+    identifiable: bool
+    reason: str = ""  # why it is unidentifiable ("" otherwise)
+
+    def to_json(self) -> dict[str, Any]:
+        """`{name, value, std_error, start, unit}` (SI, in `unit`; std_error null where unidentifiable)."""
+        return {
+            "name": self.name,
+            "value": self.value,
+            "std_error": self.std_error,
+            "start": self.start,
+            "unit": self.unit,
+        }
+
+
+@dataclass(frozen=True)
+class PayloadResidual:
+    """Held-out residual of the identified arm at one payload."""
+
+    payload: float  # [kg]
+    n: int  # [-] held-out samples at this payload
+    rms: float  # [m] RMS over the samples' coordinates (pure noise of std sigma per coordinate gives sigma)
+    max: float  # [m] largest residual norm |measured - FE| of a sample
+    failed: int = 0  # [-] samples whose FE solve did not converge on the identified arm (not in rms and max)
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "payload_kg": self.payload,
+            "n": self.n,
+            "rms_mm": float(to_mm(self.rms)),
+            "max_mm": float(to_mm(self.max)),
+            "failed": self.failed,
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class IdentificationResult:
+    """The outcome of `identify`.
+
+    Attributes:
+        spec: the identified arm (unidentifiable parameters at their start values).
+        start_spec: the arm the fit started from.
+        estimates: every requested parameter, in the order requested.
+        fit_rms: RMS residual per coordinate on the fit split [m].
+        heldout_rms: RMS residual per coordinate on the held-out split [m] (converged samples).
+        heldout_by_payload: per payload, ascending.
+        heldout_residuals: measured - FE tips of the held-out samples, (N_h, 3) [m] (NaN where not converged).
+        heldout_payloads: (N_h,) [kg].
+        singular_values: of the column-scaled Jacobian of all requested parameters at the first optimum, relative
+            to the largest, descending [-] (the near-zero ones are the combinations the data do not see).
+        correlation: (k, k) [-] between the identified parameters `correlation_names`, at the final optimum.
+        correlation_names: the k identified parameters, in the order of `correlation`.
+        noise: the residual scale of the fit [m] (the sensor noise; sets where a robust loss turns linear).
+        loss: the least-squares loss ("linear", "soft_l1", ...).
+        n_fit: fit samples [-].
+        n_heldout: held-out samples [-].
+        fe_solves: static FE solves spent [-] (every sample of every evaluated parameter vector).
+        jacobians: finite-difference Jacobians computed [-].
+        wall_s: wall time [s].
+        message: the optimiser's last termination message.
+        converged: whether the last least-squares fit met its tolerances (False: it stopped at `max_nfev`).
+    """
+
+    spec: ArmSpec
+    start_spec: ArmSpec
+    estimates: tuple[ParameterEstimate, ...]
+    fit_rms: float
+    heldout_rms: float
+    heldout_by_payload: tuple[PayloadResidual, ...]
+    heldout_residuals: np.ndarray
+    heldout_payloads: np.ndarray
+    singular_values: np.ndarray
+    correlation: np.ndarray
+    correlation_names: tuple[str, ...]
+    noise: float
+    loss: str
+    n_fit: int
+    n_heldout: int
+    fe_solves: int
+    jacobians: int
+    wall_s: float
+    message: str = ""
+    converged: bool = True
+
+    @property
+    def identifiable(self) -> tuple[str, ...]:
+        """Names of the parameters the data determine (fitted)."""
+        return tuple(e.name for e in self.estimates if e.identifiable)
+
+    @property
+    def unidentifiable(self) -> dict[str, str]:
+        """Name -> reason of the parameters left at their start values."""
+        return {e.name: e.reason for e in self.estimates if not e.identifiable}
+
+    def estimate(self, name: str) -> ParameterEstimate:
+        """The estimate of parameter `name` (KeyError if it was not fitted)."""
+        for e in self.estimates:
+            if e.name == name:
+                return e
+        raise KeyError(f"parameter {name!r} was not part of this identification")
+
+    def to_json(self) -> dict[str, Any]:
+        """The report: SI values with their units, residuals in mm (names ending `_mm`)."""
+        return {
+            "parameters": [e.to_json() for e in self.estimates],
+            "residual_rms_mm": float(to_mm(self.fit_rms)),
+            "heldout_rms_mm": float(to_mm(self.heldout_rms)),
+            "heldout_by_payload": [r.to_json() for r in self.heldout_by_payload],
+            "identifiable": list(self.identifiable),
+            "unidentifiable": [{"name": n, "reason": r} for n, r in self.unidentifiable.items()],
+            "singular_values": [float(v) for v in self.singular_values],
+            "fe_solves": self.fe_solves,
+            "wall_s": self.wall_s,
+        }
+
+
+def payload_residuals(residuals: np.ndarray, payloads: np.ndarray) -> tuple[PayloadResidual, ...]:
+    """Per-payload RMS and max of held-out residuals (N, 3) [m] (NaN rows: samples that did not converge)."""
+    out = []
+    for m in np.unique(payloads):
+        rows = residuals[payloads == m]
+        ok = np.isfinite(rows).all(axis=1)
+        good = rows[ok]
+        out.append(
+            PayloadResidual(
+                payload=float(m),
+                n=int(ok.sum()),
+                rms=rms(good),
+                max=float(np.linalg.norm(good, axis=1).max()) if len(good) else float("nan"),
+                failed=int((~ok).sum()),
+            )
+        )
+    return tuple(out)
+
+
+def rms(residuals: np.ndarray) -> float:
+    """RMS over all coordinates [m] of residuals (N, 3) [m]; NaN for none."""
+    r = np.asarray(residuals, dtype=float)
+    return float(np.sqrt(np.mean(r**2))) if r.size else float("nan")
+
+
+__all__ = ["IdentificationResult", "ParameterEstimate", "PayloadResidual", "payload_residuals", "rms"]
