@@ -1,6 +1,7 @@
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import validation.cli
@@ -28,13 +29,40 @@ def test_ik_json_and_exit_codes(tmp_path, capsys):
     out = tmp_path / "ik.json"
     assert main(["ik", "--target", "50,20,-330", "--mm", "--json", str(out)]) == 0
     data = json.loads(out.read_text())
-    assert set(data) == {"pressures_kpa", "tip_mm", "residual_mm", "success"}
+    assert set(data) == {
+        "level", "payload_g", "pressures_kpa", "tip_mm", "residual_mm", "success", "fe_tip_mm", "fe_residual_mm",
+        "fe_solves",
+    }  # fmt: skip
     assert len(data["pressures_kpa"]) == 6 and data["success"] is True
+    # PCC ignores the arm's weight: its pressures leave the FE tip centimetres off, and the command says so
+    assert data["fe_residual_mm"] > 10.0 and data["fe_solves"] == 0
     assert data["tip_mm"] == pytest.approx([50.0, 20.0, -330.0], abs=1e-5)
     assert "[kPa]" in capsys.readouterr().out  # units survive the terminal formatting
     # unreachable: closest tip, success false, non-zero exit
     assert main(["ik", "--target", "0.5,0,0", "--json", str(out)]) == 1
     assert json.loads(out.read_text())["success"] is False
+
+
+def test_ik_on_the_fe_reaches_a_target_with_a_payload(tmp_path, capsys):
+    # the reduced model here is the nominal physics without any FE fit (so the FE refinement has work to do)
+    from fidelity_levels.fem import FEModel
+    from fidelity_levels.reduced import ReducedModel
+    from softarm_fem.spec import default_arm
+
+    spec = default_arm()
+    artifact = ReducedModel(spec).save(tmp_path / "reduced")
+    out = tmp_path / "ik.json"
+    argv = ["ik", "--level", "fem", "--payload", "200", "--target", "80,30,-360", "--mm", "--reduced", str(artifact)]
+    assert main([*argv, "--json", str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert data["level"] == "fem" and data["success"] is True and data["fe_solves"] > 1
+    assert data["fe_residual_mm"] <= 0.1  # the bar; the solve's own tolerance is 0.01 mm
+    # an independent FE solve at the printed pressures puts the tip there with 200 g
+    tip = FEModel(spec).tip_position(np.array([data["pressures_kpa"]]) * 1e3, np.array([0.2]))[0]
+    assert np.linalg.norm(tip * 1e3 - [80.0, 30.0, -360.0]) <= 0.1
+    assert "FE solves" in capsys.readouterr().out
+    assert main(["ik", "--level", "fem", "--target", "80,30,-360", "--mm", "--reduced", str(tmp_path / "no")]) == 2
+    assert "softarm calibrate" in capsys.readouterr().err
 
 
 def test_bad_arm_file_is_a_clear_error(tmp_path, capsys):
