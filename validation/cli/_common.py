@@ -137,19 +137,42 @@ def table(title: str, columns: Sequence[str], right: Sequence[str] = ()) -> Tabl
 
 
 def add_task_options(parser: argparse.ArgumentParser) -> None:
-    """`--trajectories`, `--payloads` [g] and `--reduced`: which of the paper's tasks to run, on which reduced model."""
+    """`--trajectories`, `--targets`, `--payloads` [g] and `--reduced`: which tasks to run (the paper's curves and a
+    lab's target files), on which reduced model."""
     from validation.studies.trajectories import TRAJECTORIES
 
     names = ",".join(TRAJECTORIES)
-    parser.add_argument("--trajectories", default=names, help=f"comma-separated among {names} (default all)")
+    parser.add_argument(
+        "--trajectories",
+        default=names,
+        help=f"comma-separated among {names} (default all), or none to run only the --targets files",
+    )
+    parser.add_argument(
+        "--targets",
+        metavar="CSV[,CSV...]",
+        default=None,
+        help="target files (header x_mm,y_mm,z_mm; docs/measurements.md), comma-separated, run beside "
+        "--trajectories, each its rows in order, named by its path as given",
+    )
     parser.add_argument("--payloads", default=PAYLOADS_DEFAULT, help=f"payloads in grams (default {PAYLOADS_DEFAULT})")
     parser.add_argument("--reduced", metavar="PATH", default=None, help="reduced-model artifact (softarm calibrate)")
 
 
 def tasks_from_args(args: argparse.Namespace) -> tuple[tuple[str, ...], tuple[float, ...]]:
-    """(trajectory names, payloads [kg]) of `add_task_options`, each checked."""
-    from validation.studies.trajectories import TRAJECTORIES
+    """(trajectory names, payloads [kg]) of `add_task_options`, each checked (every target file read) before any
+    work: the built-in curves of `--trajectories`, then the files of `--targets`."""
+    from validation.studies.trajectories import TRAJECTORIES, check_trajectory, is_target_file
     from validation.units import GRAM
 
-    trajectories = parse_names(args.trajectories, "--trajectories", tuple(TRAJECTORIES))
-    return trajectories, tuple(g * GRAM for g in parse_list(args.payloads, "--payloads", "g"))
+    files = tuple(dict.fromkeys(s.strip() for s in (args.targets or "").split(",") if s.strip()))
+    if args.targets is not None and not files:
+        raise SoftarmInputError(f"--targets {args.targets!r} is empty; give target files NAME.csv, comma-separated")
+    for path in files:
+        if not is_target_file(path):
+            raise SoftarmInputError(f"--targets {path!r} is not a CSV file; a target file's name ends in .csv")
+        check_trajectory(path)
+    names = parse_names(args.trajectories, "--trajectories", (*TRAJECTORIES, "none"))
+    builtins = tuple(name for name in names if name != "none")
+    if not builtins and not files:
+        raise SoftarmInputError("--trajectories none leaves nothing to run; give target files with --targets CSV")
+    return (*builtins, *files), tuple(g * GRAM for g in parse_list(args.payloads, "--payloads", "g"))

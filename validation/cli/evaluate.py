@@ -34,7 +34,8 @@ from validation.studies.evaluation import (
 )
 from validation.studies.policies import load_policies
 from validation.studies.time_episodes import TIME_PLANTS, TIME_TASKS
-from validation.studies.time_evaluation import MAX_CONTROL_HZ, TimeEvaluationConfig
+from validation.studies.time_evaluation import DEFAULT_SPEED, MAX_CONTROL_HZ, TimeEvaluationConfig
+from validation.studies.trajectories import trajectory_stem
 
 if TYPE_CHECKING:
     from validation.studies.time_report import TimeReport
@@ -59,8 +60,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--points",
         type=positive_int,
         default=None,
-        help=f"points per trajectory, uniformly spaced (default {paper.TRAJECTORY_POINTS}, as in the paper; with "
-        f"--time {TimeEvaluationConfig.points} fixed targets, --points {paper.TRAJECTORY_POINTS} for all)",
+        help=f"points per built-in trajectory, uniformly spaced (default {paper.TRAJECTORY_POINTS}, as in the paper; "
+        f"with --time {TimeEvaluationConfig.points} fixed targets, --points {paper.TRAJECTORY_POINTS} for all); a "
+        "--targets file's rows are all used, as they are",
     )
     p.add_argument("--jacobian", default="pcc", choices=("pcc", "reduced"), help="Jacobian of the closed-loop baseline")
     p.add_argument("--plots", metavar="DIR", default=None, help="write tracking figures (PNG) into DIR")
@@ -114,7 +116,7 @@ def run(args: argparse.Namespace) -> int:
         from validation.reporting.figures import plot_policy_tracking
 
         for traj in config.trajectories:
-            path = plot_policy_tracking(report, traj, Path(args.plots) / f"tracking_{traj}.png")
+            path = plot_policy_tracking(report, traj, Path(args.plots) / f"tracking_{trajectory_stem(traj)}.png")
             out.print(f"wrote {path}")
     if args.json:
         write_json(
@@ -218,7 +220,8 @@ def add_time_options(p: argparse.ArgumentParser) -> None:
         "--lap-times",
         default=None,
         metavar="NAME=S,...",
-        help=f"seconds per lap of each moving target (default {laps})",
+        help=f"seconds per lap of each moving target (default {laps}; a --targets file: its closed path, last row "
+        f"back to the first, at the circle's {DEFAULT_SPEED * 1e3:.1f} mm/s)",
     )
     g.add_argument(
         "--budget-payload",
@@ -230,7 +233,8 @@ def add_time_options(p: argparse.ArgumentParser) -> None:
     g.add_argument(
         "--budget-trajectories",
         default=None,
-        help="moving targets of the effects budget, comma-separated among --trajectories (default the first)",
+        help="moving targets of the effects budget, comma-separated among --trajectories and --targets (default "
+        "the first)",
     )
     g.add_argument("--no-effects-budget", action="store_true", help="skip the runs with one effect off")
     g.add_argument("--workers", type=positive_int, default=None, help="local worker processes (default: one per core)")
@@ -264,7 +268,7 @@ def time_config_from_args(args: argparse.Namespace) -> TimeEvaluationConfig:
     if args.time_budget is not None:
         kw["budget"] = args.time_budget
     if args.lap_times is not None:
-        kw["lap_times"] = parse_lap_times(args.lap_times, d.lap_times)
+        kw["lap_times"] = parse_lap_times(args.lap_times, d.lap_times, trajectories)
     if args.budget_payload is not None:
         kw["budget_payload"] = args.budget_payload * GRAM
     if args.budget_trajectories is not None:
@@ -277,14 +281,18 @@ def time_config_from_args(args: argparse.Namespace) -> TimeEvaluationConfig:
     return dataclasses.replace(d, **kw)
 
 
-def parse_lap_times(text: str, defaults: tuple[tuple[str, float], ...]) -> tuple[tuple[str, float], ...]:
-    """'circle=10,viviani=20' [s] into (name, seconds) pairs over `defaults` (names not given keep theirs)."""
+def parse_lap_times(
+    text: str, defaults: tuple[tuple[str, float], ...], trajectories: tuple[str, ...] = ()
+) -> tuple[tuple[str, float], ...]:
+    """'circle=10,viviani=20' [s] into (name, seconds) pairs over `defaults` (names not given keep theirs); a name is
+    one of `defaults` or of `trajectories` (the target files run)."""
     laps = dict(defaults)
+    valid = tuple(dict.fromkeys((*laps, *trajectories)))
     for item in (s.strip() for s in text.split(",") if s.strip()):
         name, sep, value = item.partition("=")
-        if not sep or name.strip() not in laps:
+        if not sep or name.strip() not in valid:
             raise SoftarmInputError(
-                f"--lap-times {item!r} must be NAME=SECONDS with NAME among {', '.join(laps)}, e.g. circle=10"
+                f"--lap-times {item!r} must be NAME=SECONDS with NAME among {', '.join(valid)}, e.g. circle=10"
             )
         laps[name.strip()] = parse_list(value, f"--lap-times {name.strip()}", "s")[0]
         if laps[name.strip()] <= 0.0:
@@ -330,7 +338,8 @@ def run_time(args: argparse.Namespace) -> int:
         folder = Path(args.plots)
         if "moving" in config.tasks:
             for traj in config.trajectories:
-                out.print(f"wrote {plot_time_tracking(report, folder / f'time_tracking_{traj}.png', traj)}")
+                path = folder / f"time_tracking_{trajectory_stem(traj)}.png"
+                out.print(f"wrote {plot_time_tracking(report, path, traj)}")
         if "points" in config.tasks:
             out.print(f"wrote {plot_time_convergence(report, folder / 'time_convergence.png')}")
     if args.json:

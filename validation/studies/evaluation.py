@@ -29,7 +29,7 @@ from training.evaluation import RolloutResult
 from training.mdp import ReachMDP, Tasks, torch_plant
 from validation.paper import PAYLOADS_KG, TABLE1_MM, TRAJECTORY_POINTS
 from validation.studies.controllers import jacobian_rollout
-from validation.studies.trajectories import TRAJECTORIES, trajectory
+from validation.studies.trajectories import check_trajectory, trajectory
 from validation.units import to_g, to_mm
 
 CONTROLLERS = ("ik_open_loop", "jacobian_closed_loop", "rl", "rrl")
@@ -46,15 +46,14 @@ class EvaluationConfig:
     trajectories: tuple[str, ...] = ("circle", "viviani")
     payloads: tuple[float, ...] = PAYLOADS_KG  # [kg]
     plants: tuple[str, ...] = PLANTS
-    points: int = TRAJECTORY_POINTS  # [-] points per trajectory
+    points: int = TRAJECTORY_POINTS  # [-] points per built-in trajectory (a target file's rows are used as they are)
     jacobian_model: str = "pcc"  # level whose Jacobian the closed-loop baseline uses: "pcc" or "reduced"
     seed: int = 12345  # [-] seed of the RL policy's random start guesses (fixed: evaluations are repeatable)
     fe_settings: FESettings = field(default_factory=FESettings)
 
     def __post_init__(self) -> None:
         for t in self.trajectories:
-            if t not in TRAJECTORIES:
-                raise SoftarmInputError(f"unknown trajectory '{t}'; valid trajectories: {', '.join(TRAJECTORIES)}")
+            check_trajectory(t)
         for p in self.plants:
             if p not in PLANTS:
                 raise SoftarmInputError(f"unknown plant '{p}'; valid plants: {', '.join(PLANTS)}")

@@ -25,7 +25,7 @@ from fidelity_levels.fem import FEModel, FESettings
 from softarm_fem import ArmSpec
 from softarm_fem.errors import SoftarmInputError
 from validation.paper import IK_MAE_MM, PAYLOADS_KG, TRAJECTORY_POINTS
-from validation.studies.trajectories import TRAJECTORIES, trajectory
+from validation.studies.trajectories import check_trajectory, trajectory
 from validation.units import GRAM, to_g, to_mm
 
 LEVELS = ("pcc", "reduced")
@@ -51,13 +51,12 @@ class ValidationConfig:
     trajectories: tuple[str, ...] = ("circle", "viviani")
     payloads: tuple[float, ...] = PAYLOADS_KG  # [kg] paper §3.2: 0-300 g
     budget: bool = True  # compute the error budget (PCC only)
-    points: int = TRAJECTORY_POINTS  # [-] points per trajectory (paper: 50)
+    points: int = TRAJECTORY_POINTS  # [-] points per built-in trajectory (paper: 50; a target file's rows as they are)
     fe_settings: FESettings = field(default_factory=FESettings)
 
     def __post_init__(self) -> None:
         for name in self.trajectories:
-            if name not in TRAJECTORIES:
-                raise SoftarmInputError(f"unknown trajectory '{name}'; valid trajectories: {', '.join(TRAJECTORIES)}")
+            check_trajectory(name)
         for m in self.payloads:
             if not (np.isfinite(m) and 0.0 <= m <= self.fe_settings.max_payload):
                 raise SoftarmInputError(

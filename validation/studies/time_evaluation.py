@@ -5,13 +5,14 @@ Every controller (`validation.studies.time_controllers`) runs in closed loop on 
 through the same loop: `fem_static` (every effect off: a static FE solve per step, today's ground truth) and
 `fem_time` (inertia, pneumatic lag, creep and the sensor). Tasks:
 
-- `points`: each of `points` trajectory points is a fixed target for `budget` seconds, from rest at the
-  controller's start pressures (IK for the baselines and RRL, the MDP's seeded random guess for RL, as
-  `validation.studies.evaluation`); `final_mm` is the true-tip error at the end, `mae_mm` its mean over the last
-  `settle_window` seconds (over the whole episode if it is shorter), both averaged over the points;
-- `moving`: the closed curve traversed once in its lap time (circle 10 s, Viviani 20 s), the target moving along
-  it uniformly in arc length, from rest at the start point's IK pressures; `mae_mm` is the mean true-tip error
-  over the control instants after the start, `final_mm` the error at the end.
+- `points`: each of `points` trajectory points (of a target file: each of its rows) is a fixed target for `budget`
+  seconds, from rest at the controller's start pressures (IK for the baselines and RRL, the MDP's seeded random
+  guess for RL, as `validation.studies.evaluation`); `final_mm` is the true-tip error at the end, `mae_mm` its mean
+  over the last `settle_window` seconds (over the whole episode if it is shorter), both averaged over the points;
+- `moving`: the closed curve traversed once in its lap time (circle 10 s, Viviani 20 s; a target file's closed
+  polyline at the circle's speed, `DEFAULT_SPEED`, unless `lap_times` gives it one), the target moving along it
+  uniformly in arc length, from rest at the start point's IK pressures; `mae_mm` is the mean true-tip error over
+  the control instants after the start, `final_mm` the error at the end.
 
 Every payload and control rate is run; for the effects budget (the moving targets of `budget_trajectories`, by
 default the first trajectory, at `budget_payload` and the arm's own control rate) also with each effect switched
@@ -52,13 +53,15 @@ from validation.studies.time_episodes import (
     run_episode,
 )
 from validation.studies.time_report import TimeReport, summarise
-from validation.studies.trajectories import TRAJECTORIES, trajectory
+from validation.studies.trajectories import check_trajectory, closed_polyline_length, is_target_file, trajectory
 from validation.units import to_g
 
 MAX_CONTROL_HZ = 100.0  # [Hz] above it the control period is shorter than the plant's integrator step
 LAP_TIMES: tuple[tuple[str, float], ...] = (("circle", 10.0), ("viviani", 20.0))
 """[s] time of one traversal of each closed curve in the moving task (both are 630 mm long: 63 and 32 mm/s)."""
 FINE_POINTS = 1000  # [-] points of the polyline a moving target runs along (chord error 0.5 um on the circle)
+DEFAULT_SPEED = closed_polyline_length(trajectory("circle", FINE_POINTS)) / dict(LAP_TIMES)["circle"]
+"""[m/s] speed of the moving target of a target file without a lap time: the circle's (628 mm in 10 s, 62.8 mm/s)."""
 
 
 @dataclass(frozen=True)
@@ -71,10 +74,10 @@ class TimeEvaluationConfig:
     plants: tuple[str, ...] = TIME_PLANTS
     tasks: tuple[str, ...] = TIME_TASKS
     control_hz: tuple[float, ...] | None = None  # [Hz] None: the arm's rate (1 / control.period) and half of it
-    points: int = 2  # [-] targets per trajectory in the points task, uniformly spaced (50: the paper's points)
+    points: int = 2  # [-] targets per built-in trajectory in the points task, uniformly spaced (50: the paper's)
     budget: float = 4.0  # [s] time per target in the points task (the static FE's Jacobian loop settles in ~1 s)
     settle_window: float = 1.0  # [s] the points task's mae_mm is the mean error over the last settle_window
-    lap_times: tuple[tuple[str, float], ...] = LAP_TIMES  # [s] (trajectory, lap time) of the moving task
+    lap_times: tuple[tuple[str, float], ...] = LAP_TIMES  # [s] (trajectory, lap time) of the moving task (`lap_time`)
     effects_budget: bool = True  # also run moving targets with each effect off (needs the moving task)
     budget_trajectories: tuple[str, ...] | None = None  # moving targets of the effects budget; None: the first one
     budget_payload: float = 0.2  # [kg] payload of the effects budget
@@ -85,8 +88,7 @@ class TimeEvaluationConfig:
 
     def __post_init__(self) -> None:
         for t in (*self.trajectories, *(self.budget_trajectories or ())):
-            if t not in TRAJECTORIES:
-                raise SoftarmInputError(f"unknown trajectory '{t}'; valid trajectories: {', '.join(TRAJECTORIES)}")
+            check_trajectory(t)
         _check_names("controller", self.controllers or (), TIME_CONTROLLERS)
         _check_names("plant", self.plants, TIME_PLANTS)
         _check_names("task", self.tasks, TIME_TASKS)
@@ -99,10 +101,9 @@ class TimeEvaluationConfig:
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0.0):
                 raise SoftarmInputError(f"{name} {v!r} {unit} must be a finite number > 0 {unit}")
-        laps = dict(self.lap_times)
-        for t in self.trajectories:
-            if not (isinstance(laps.get(t), int | float) and math.isfinite(laps[t]) and laps[t] > 0.0):
-                raise SoftarmInputError(f"lap time of '{t}' {laps.get(t)!r} s must be a finite number > 0 s")
+        if "moving" in self.tasks:
+            for t in self.trajectories:
+                self.lap_time(t)
         for m in (*self.payloads, self.budget_payload):
             if not (math.isfinite(m) and 0.0 <= m <= self.fe_settings.max_payload):
                 raise SoftarmInputError(
@@ -123,8 +124,21 @@ class TimeEvaluationConfig:
         return tuple(float(hz) for hz in rates)
 
     def lap_time(self, name: str) -> float:
-        """Lap time [s] of trajectory `name` in the moving task."""
-        return float(dict(self.lap_times)[name])
+        """Lap time [s] of trajectory `name` in the moving task: its `lap_times` entry; a target file without one
+        runs along its closed polyline (its rows in order, the last back to the first) at `DEFAULT_SPEED`.
+
+        Raises:
+            SoftarmInputError: the lap time is missing (a built-in without an entry), not a finite number > 0 s, or
+                zero because a target file's closed path has no length (give its lap time).
+        """
+        laps = dict(self.lap_times)
+        lap, how = laps.get(name), ""
+        if name not in laps and is_target_file(name):
+            lap = closed_polyline_length(trajectory(name)) / DEFAULT_SPEED
+            how = f" (its closed path at {DEFAULT_SPEED * 1e3:.1f} mm/s; give its lap time in lap_times)"
+        if not (isinstance(lap, int | float) and math.isfinite(lap) and lap > 0.0):
+            raise SoftarmInputError(f"lap time of '{name}' {lap!r} s must be a finite number > 0 s{how}")
+        return float(lap)
 
 
 def _check_names(what: str, names: tuple[str, ...], valid: tuple[str, ...]) -> None:
@@ -136,14 +150,21 @@ def _check_names(what: str, names: tuple[str, ...], valid: tuple[str, ...]) -> N
 def moving_targets(name: str, phase: np.ndarray) -> np.ndarray:
     """Targets (K, 3) [m] at `phase` (K,) in laps (0: the start point; 1: back at it), uniform in arc length.
 
-    Linear along the closed polyline of `FINE_POINTS` points of the trajectory (`trajectory(name, n)` spaces them
-    uniformly in arc length).
+    Linear along the closed polyline (the last point back to the first) of `trajectory(name, FINE_POINTS)`: a
+    built-in curve's `FINE_POINTS` points, uniformly spaced in its own arc length, are reached at phases i /
+    FINE_POINTS; a target file's rows at their fraction of the polyline's length.
     """
     pts = trajectory(name, FINE_POINTS)
-    s = np.mod(np.asarray(phase, dtype=float), 1.0) * FINE_POINTS
-    i = np.floor(s).astype(int) % FINE_POINTS
-    frac = (s - np.floor(s))[:, None]
-    return pts[i] + frac * (pts[(i + 1) % FINE_POINTS] - pts[i])
+    closed = np.vstack([pts, pts[:1]])
+    if is_target_file(name):
+        s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(closed, axis=0), axis=1))])
+        if s[-1] == 0.0:  # every row the same point: the target stands still
+            return np.repeat(pts[:1], np.size(phase), axis=0)
+        s /= s[-1]
+    else:
+        s = np.arange(len(closed)) / len(pts)
+    x = np.mod(np.asarray(phase, dtype=float), 1.0)
+    return np.stack([np.interp(x, s, closed[:, k]) for k in range(3)], axis=1)
 
 
 def _ik(pcc: PCCModel, targets: np.ndarray, what: str) -> np.ndarray:
@@ -283,10 +304,13 @@ def config_dict(config: TimeEvaluationConfig, spec: ArmSpec) -> dict[str, Any]:
     d = dataclasses.asdict(config)
     d["control_hz"] = list(config.rates(spec))
     d["lap_times"] = dict(config.lap_times)
+    if "moving" in config.tasks:  # with each target file's own
+        d["lap_times"].update({t: config.lap_time(t) for t in config.trajectories})
     return d
 
 
 __all__ = [
+    "DEFAULT_SPEED",
     "LAP_TIMES",
     "MAX_CONTROL_HZ",
     "TimeEvaluationConfig",

@@ -12,6 +12,9 @@ axis with diameter 2a = 100 mm (the circle's radius, so the two curves span the 
 height (4a = 200 mm) is far more than the 340 mm arm can span at zero offset, so the height is scaled to
 2 * 12 mm: z = z0 + h sin(t/2). It keeps its figure-eight, its self-crossing at (2a, 0, z0) and its passes through the
 arm axis at two heights (t = +-pi) — the 3D character the paper tests.
+
+A lab's own path: wherever a trajectory is named, a name ending in `.csv` is a target file (`load_targets`,
+docs/measurements.md), whose rows are the points as they are, in order.
 """
 
 from __future__ import annotations
@@ -85,11 +88,46 @@ TRAJECTORIES: dict[str, TrajectoryFunction] = {"circle": circle, "viviani": vivi
 """The named test trajectories: name -> function returning (50, 3) [m]."""
 
 
+def is_target_file(name: str) -> bool:
+    """Whether trajectory `name` is a lab's target file (a name ending in `.csv`, any case; `load_targets`) rather
+    than a built-in curve of `TRAJECTORIES`."""
+    return name.lower().endswith(".csv")
+
+
+def check_trajectory(name: str) -> None:
+    """Refuse a trajectory that is neither a built-in curve nor a readable target file, before any work.
+
+    Raises:
+        SoftarmInputError: an unknown name, listing the valid ones; a target file that `load_targets` refuses,
+            naming the file, the line and the column.
+    """
+    if is_target_file(name):
+        load_targets(name)
+    elif name not in TRAJECTORIES:
+        raise SoftarmInputError(
+            f"unknown trajectory '{name}'; valid trajectories: {', '.join(TRAJECTORIES)}, or a target file NAME.csv "
+            "with the header x_mm,y_mm,z_mm"
+        )
+
+
 def trajectory(name: str, n: int = N_POINTS) -> np.ndarray:
-    """Points (n, 3) [m] of the named trajectory; a clear error lists the valid names."""
-    if name not in TRAJECTORIES:
-        raise SoftarmInputError(f"unknown trajectory '{name}'; valid trajectories: {', '.join(TRAJECTORIES)}")
+    """Points [m] of trajectory `name`: n points (n, 3) of a built-in curve; a target file's rows (K, 3) as they
+    are, in order, whatever n is (n applies to the built-in curves only). A clear error lists the valid names."""
+    if is_target_file(name):
+        return load_targets(name)
+    check_trajectory(name)
     return TRAJECTORIES[name](n=n)
+
+
+def trajectory_stem(name: str) -> str:
+    """Trajectory `name` as part of a file name: a built-in's name, a target file's stem (`lab/square.csv`:
+    `square`)."""
+    return Path(name).stem if is_target_file(name) else name
+
+
+def closed_polyline_length(points: np.ndarray) -> float:
+    """Length [m] of the closed polyline through points (K, 3) [m], in order and from the last back to the first."""
+    return float(np.linalg.norm(points - np.roll(points, 1, axis=0), axis=1).sum())
 
 
 def representative_targets() -> np.ndarray:
