@@ -117,6 +117,7 @@ class TimeFEPlant:
             raise SoftarmInputError(f"integrator step {step_size!r} s must be a finite number > 0 s")
         self.control_period = float(period)
         self.substeps = max(1, math.ceil(self.control_period / step_size - 1e-9))
+        self.step_size = float(step_size)
         e = self.effects
         self._dynamics = ArmDynamics(spec, settings, step_size=step_size) if e.inertia else None
         self._static = ArmFEModel(spec, settings) if not e.inertia else None
@@ -153,20 +154,24 @@ class TimeFEPlant:
         self._last = TimeStep(0.0, self._sensor.read(0.0)[0], tip, p[0].copy(), p[0].copy())
         return self._last.measured.copy()
 
-    def step(self, command: np.ndarray) -> TimeStep:
-        """Hold `command` (6,) [Pa] (within the pressure bounds) for one control period.
+    def step(self, command: np.ndarray, duration: float | None = None) -> TimeStep:
+        """Hold `command` (6,) [Pa] (within the pressure bounds) for one control period, or for `duration` [s].
 
         Raises:
             RuntimeError: before `reset`.
-            SoftarmInputError: command out of bounds.
+            SoftarmInputError: command out of bounds, or a duration that is not a finite number > 0 s.
             SolverNotConvergedError: the integrator (or a quasi-static solve) failed.
         """
         if not self._started:
             raise RuntimeError("call reset() before step()")
         u = self.spec.validate_pressures(np.asarray(command, dtype=float).reshape(1, -1))
-        t0, n = self._time, self.substeps
-        times = t0 + self.control_period * np.arange(1, n + 1) / n
-        times[-1] = t0 + self.control_period
+        period = self.control_period if duration is None else duration
+        if isinstance(period, bool) or not isinstance(period, int | float) or not 0 < period < math.inf:
+            raise SoftarmInputError(f"step duration {period!r} s must be a finite number > 0 s")
+        t0 = self._time
+        n = self.substeps if duration is None else max(1, math.ceil(period / self.step_size - 1e-9))
+        times = t0 + period * np.arange(1, n + 1) / n
+        times[-1] = t0 + period
         self._actuation.command(t0, u)
         chamber = self._actuation.advance(times)  # (n, 1, 6)
         effective = self._creep.advance(times, chamber)  # (n, 1, 6)
@@ -233,4 +238,53 @@ class TimeFEBatch:
         return np.stack([o.measured for o in out]), np.stack([o.tip for o in out])
 
 
-__all__ = ["EFFECT_NAMES", "Effects", "TimeFEBatch", "TimeFEPlant", "TimeStep"]
+def replay(
+    spec: ArmSpec,
+    pressures: np.ndarray,
+    times: np.ndarray,
+    payload: float,
+    settings: FESettings | None = None,
+    effects: Effects | None = None,
+    step_size: float = DEFAULT_TIME_STEP,
+) -> np.ndarray:
+    """The true tips of a logged experiment in time: a series of commands, as a measurement file holds a step
+    response (validation.studies.measurements).
+
+    The arm starts at rest in static equilibrium under the first row's pressures (its tip is that static pose, the
+    creep relaxed); row i > 0's pressures are the command held from row i - 1's time until row i's. The sensor is
+    not simulated (`effects.sensing` is ignored): the rows are the instants the tip was sampled.
+
+    Args:
+        spec: the arm.
+        pressures: (K, 6) [Pa] commanded pressures, within the arm's bounds.
+        times: (K,) [s] increasing sample times (the first may be any value: only differences count).
+        payload: [kg].
+        settings, step_size: as `TimeFEPlant`.
+        effects: the effects simulated (default: inertia, lag and creep).
+
+    Returns:
+        tips (K, 3) [m].
+
+    Raises:
+        SoftarmInputError: shapes that do not match, times that do not increase, pressures out of bounds.
+        SolverNotConvergedError: the static start or the integrator failed.
+    """
+    p = np.asarray(pressures, dtype=float)
+    t = np.asarray(times, dtype=float).reshape(-1)
+    if p.ndim != 2 or p.shape != (len(t), 6) or len(t) < 1:
+        raise SoftarmInputError(
+            f"replay needs pressures (K, 6) [Pa] and times (K,) [s], K >= 1; got {p.shape}, {t.shape}"
+        )
+    dt = np.diff(t)
+    if not (np.isfinite(t).all() and (dt > 0.0).all()):
+        raise SoftarmInputError(f"replay times must be finite and increasing [s]; got {t.tolist()[:6]}...")
+    plant = TimeFEPlant(spec, settings, replace(effects or Effects(), sensing=False), step_size)
+    tips = np.empty((len(t), 3))
+    plant.reset(p[0], payload)
+    tips[0] = plant.last.tip
+    for i in range(1, len(t)):
+        tips[i] = plant.step(p[i], float(dt[i - 1])).tip
+    return tips
+
+
+__all__ = ["EFFECT_NAMES", "Effects", "TimeFEBatch", "TimeFEPlant", "TimeStep", "replay"]

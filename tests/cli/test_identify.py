@@ -16,7 +16,7 @@ from validation.studies.measurements import simulate_measurements, write_measure
 
 REPORT_KEYS = {
     "parameters", "residual_rms_mm", "heldout_rms_mm", "heldout_by_payload", "identifiable", "unidentifiable",
-    "singular_values", "fe_solves", "wall_s",
+    "singular_values", "fe_solves", "wall_s", "series",
 }  # fmt: skip
 
 

@@ -47,9 +47,22 @@ def test_measure_writes_a_file_that_reads_back_and_a_json_record(tmp_path, capsy
         assert expected in comments
     assert any(line.startswith("# softarm version: ") for line in comments)
     data = json.loads(record.read_text())
-    assert set(data) == {"rows", "payloads_g", "noise_mm", "seed", "spec_hash", "csv", "wall_s"}
+    assert set(data) == {"rows", "step_responses", "payloads_g", "noise_mm", "seed", "spec_hash", "csv", "wall_s"}
+    assert data["step_responses"] == 0
     assert data["rows"] == 3 and data["payloads_g"] == [0.0, 250.0] and data["noise_mm"] == 0.5 and data["seed"] == 2
     assert data["spec_hash"] == default_arm().spec_hash and data["csv"] == str(out) and data["wall_s"] > 0.0
+
+
+def test_step_responses_are_written_as_sample_id_series(tmp_path, capsys):
+    out, record = tmp_path / "steps.csv", tmp_path / "measure.json"
+    argv = ["measure", "--samples", "2", "--noise-mm", "0.1", "--steps", "1", "--duration", "0.1", "--rate", "20"]
+    assert main([*argv, "--out", str(out), "--workers", "1", "--json", str(record)]) == 0
+    stdout = capsys.readouterr().out
+    assert "wrote 5 measurements (of them 2 in 1 step responses)" in stdout
+    m = read_measurements(out, spec=default_arm())
+    assert m.sample_ids is not None and m.sample_ids.tolist() == [0, 1, 2, 2, 2]
+    assert "# step responses: 1 of 0.1 s at 20 Hz" in out.read_text().splitlines()
+    assert json.loads(record.read_text())["step_responses"] == 1
 
 
 def test_an_arm_file_is_recorded_and_bounds_the_design(tmp_path, capsys):
@@ -76,6 +89,10 @@ def test_an_arm_file_is_recorded_and_bounds_the_design(tmp_path, capsys):
         ),
         (["--samples", "2", "--noise-mm", "1", "--payloads", "-100", "--out", "x.csv"], "--payloads -100 g is outside"),
         (["--samples", "2", "--noise-mm", "1", "--payloads", "a", "--out", "x.csv"], "must be comma-separated numbers"),
+        (
+            ["--samples", "2", "--noise-mm", "1", "--steps", "-1", "--out", "x.csv"],
+            "--steps -1 must be an integer >= 0",
+        ),
         (["--samples", "2", "--noise-mm", "1"], "the following arguments are required: --out"),
         (["--noise-mm", "1", "--out", "x.csv"], "the following arguments are required: --samples"),
         (["--samples", "2", "--noise-mm", "1", "--out", "x.csv", "--workers", "0"], "argument --workers: 0 must be"),

@@ -8,7 +8,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from fidelity_levels.time_fe import EFFECT_NAMES, Effects, TimeFEBatch, TimeFEPlant
+from fidelity_levels.time_fe import EFFECT_NAMES, Effects, TimeFEBatch, TimeFEPlant, replay
 from softarm_fem.actuation import actuation_step_response
 from softarm_fem.errors import SoftarmInputError
 from softarm_fem.fe_model import ArmFEModel, FESettings
@@ -113,3 +113,45 @@ def test_effect_labels():
     assert Effects().label == "all" and Effects.none().label == "none"
     assert Effects().without("creep").label == "inertia+lag+sensing"
     assert Effects().on == EFFECT_NAMES
+
+
+def test_replay_with_every_effect_off_is_the_static_fe_at_each_row():
+    """A logged series with no dynamics: each row's tip is the static FE solve at that row's pressures."""
+    spec = default_arm()
+    lo, hi = spec.pressure_bounds
+    p = lo + np.array([[0.1] * 6, [0.6, 0.0, 0.2, 0.0, 0.4, 0.1], [0.2, 0.5, 0.0, 0.3, 0.0, 0.0]]) * (hi - lo)
+    tips = replay(spec, p, np.array([0.0, 0.3, 0.5]), 0.1, effects=Effects.none())
+    model = ArmFEModel(spec)
+    for i in range(3):
+        np.testing.assert_allclose(tips[i], model.solve(p[i], 0.1).tip, atol=1e-9)
+
+
+def test_replay_starts_at_rest_and_holds_each_command_until_its_row():
+    """The first row is the static pose under its pressures; the dead time (20 ms) keeps the tip there at 10 ms."""
+    spec = default_arm()
+    lo, hi = spec.pressure_bounds
+    p = np.vstack([lo, np.repeat((lo + 0.5 * (hi - lo) * np.array([1, 0, 0, 0, 1, 0]))[None], 2, axis=0)])
+    tips = replay(spec, p, np.array([1.0, 1.01, 1.2]), 0.0)  # only time differences count
+    static = ArmFEModel(spec).solve(lo, 0.0).tip
+    np.testing.assert_allclose(tips[0], static, atol=1e-9)
+    np.testing.assert_allclose(tips[1], static, atol=1e-7)  # still in the dead time: the arm has not been driven
+    assert np.linalg.norm(tips[2] - static) > 1e-3  # 0.2 s after the step it moves
+
+
+@pytest.mark.parametrize(
+    ("pressures", "times", "match"),
+    [
+        (np.zeros((2, 6)), np.array([0.0, 0.0]), "replay times must be finite and increasing"),
+        (np.zeros((2, 5)), np.array([0.0, 0.1]), r"replay needs pressures \(K, 6\)"),
+    ],
+)
+def test_replay_refuses_bad_series(pressures, times, match):
+    with pytest.raises(SoftarmInputError, match=match):
+        replay(default_arm(), pressures, times, 0.0)
+
+
+def test_a_step_of_its_own_duration_refuses_a_bad_one():
+    plant = TimeFEPlant(default_arm(), effects=Effects.none())
+    plant.reset(np.zeros(6), 0.0)
+    with pytest.raises(SoftarmInputError, match="step duration -0.1 s must be a finite number > 0 s"):
+        plant.step(np.zeros(6), -0.1)

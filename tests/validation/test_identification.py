@@ -217,6 +217,51 @@ def test_with_two_payloads_the_same_parameters_are_identifiable():
         assert e.std_error is not None and abs(e.value - truth) < 3 * e.std_error, e
 
 
+def test_parameters_of_the_arm_in_time_need_step_responses():
+    with pytest.raises(SoftarmInputError, match="damping_ratio act on the arm in time only: the data hold no step"):
+        identify(default_arm(), _fake_data(), ["tip_mass", "damping_ratio"], workers=1)
+
+
+def test_a_step_response_at_two_payloads_is_refused():
+    data = _fake_data(6)
+    data = dataclasses.replace(
+        data,
+        payloads=np.array([0.0, 0.0, 0.1, 0.2, 0.2, 0.2]),
+        times=np.array([0.0, 0.0, 0.1, 0.0, 0.1, 0.2]),
+        sample_ids=np.array([0, 5, 5, 7, 7, 7]),
+    )
+    with pytest.raises(SoftarmInputError, match="sample_id 5 changes its payload from 0 g to 100 g"):
+        identify(default_arm(), data, ["damping_ratio"], workers=1)
+
+
+@pytest.mark.slow
+def test_damping_and_pneumatic_lag_are_identified_from_step_responses():
+    """Damping ratio 0.05 -> 0.065 and time constant 50 -> 60 ms: four 1 s step responses at 25 Hz, 0.3 mm noise,
+    one held out. The statics are exact (the true arm's), so the series see only the two dynamic parameters: each
+    within 3 standard errors, and the held-out response's residual is the noise (chi interval over its rows)."""
+    start = default_arm()
+    true = dataclasses.replace(
+        start,
+        material=dataclasses.replace(start.material, damping_ratio=0.065),
+        actuation=dataclasses.replace(start.actuation, time_constant=0.06),
+    )
+    noise = 3e-4
+    data = simulate_measurements(true, 2, noise, seed=3, payloads=(0.0, 0.2), workers=1, steps=4, duration=1.0, rate=25)
+    result = identify(start, data, ["damping_ratio", "time_constant"], holdout_fraction=0.25, noise=noise, workers=1)
+    s = result.series
+    assert s is not None and (s.n_fit, s.n_heldout) == (3, 1)
+    print(f"simulated {s.simulated_s:.0f} s, Jacobians {result.jacobians}, {result.wall_s:.1f} s")
+    assert result.identifiable == ("damping_ratio", "time_constant")
+    for name, truth in (("damping_ratio", 0.065), ("time_constant", 0.06)):
+        e = result.estimate(name)
+        assert e.std_error is not None and abs(e.value - truth) < 3 * e.std_error, (name, e)
+    assert result.spec.material.damping_ratio == result.estimate("damping_ratio").value
+    assert result.spec.actuation.time_constant == result.estimate("time_constant").value
+    lo, hi = _chi_bounds(3 * 25)  # the held-out response's rows after its first: 25 samples
+    assert lo * noise < s.heldout_rms < hi * noise
+    assert result.to_json()["series"]["n_heldout"] == 1
+
+
 @pytest.mark.slow
 def test_the_target_experiment_300_samples():
     """The target: +-15 % on the shear modulus, the six area scales and the tip mass; 300 samples at 0-300 g with

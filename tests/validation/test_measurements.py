@@ -240,6 +240,54 @@ def test_simulate_refuses_bad_arguments_before_any_fe_solve(kwargs, expected):
     assert expected in str(info.value)
 
 
+def test_step_responses_follow_the_static_samples_which_they_leave_unchanged(tmp_path):
+    """Each static sample becomes a series of one row at t = 0; each step response rests at its first row's
+    pressures (its tip that static pose), is commanded its second row's from t = 0 on, and is the time plant's
+    replay of those commands plus the documented noise draw; the file round-trips."""
+    from fidelity_levels.time_fe import replay
+
+    spec = default_arm()
+    static = simulate_measurements(spec, 3, 0.0, seed=4, workers=1)
+    m = simulate_measurements(spec, 3, 0.0, seed=4, workers=1, steps=2, duration=0.2, rate=25.0)
+    assert m.sample_ids is not None and m.times is not None
+    np.testing.assert_array_equal(m.sample_ids, [0, 1, 2, *[3] * 6, *[4] * 6])
+    np.testing.assert_allclose(m.times[3:9], np.arange(6) / 25.0)
+    np.testing.assert_array_equal(m.pressures[:3], static.pressures)
+    np.testing.assert_array_equal(m.tips[:3], static.tips)
+    np.testing.assert_array_equal(m.static_rows(), [0, 1, 2, 3, 9])
+    series = m.series_rows()
+    assert [r.tolist() for r in series] == [list(range(3, 9)), list(range(9, 15))]
+    for rows, payload in zip(series, (0.0, 0.1), strict=True):
+        np.testing.assert_array_equal(m.payloads[rows], payload)  # the payload cycles through the series too
+        assert np.all(m.pressures[rows[2:]] == m.pressures[rows[1]]) and not np.array_equal(
+            m.pressures[rows[0]], m.pressures[rows[1]]
+        )
+        np.testing.assert_allclose(m.tips[rows], replay(spec, m.pressures[rows], m.times[rows], payload), atol=1e-12)
+    np.testing.assert_allclose(m.tips[3], FEModel(spec).tip_position(m.pressures[3:4], np.zeros(1))[0], atol=1e-9)
+    noisy = simulate_measurements(spec, 3, 1e-3, seed=4, workers=1, steps=2, duration=0.2, rate=25.0)
+    draws = np.random.default_rng(np.random.SeedSequence(4).spawn(4)[3]).standard_normal((2, 6, 3))
+    np.testing.assert_allclose((noisy.tips[3:] - m.tips[3:]) / 1e-3, draws.reshape(-1, 3), atol=1e-9)
+    path = write_measurements(tmp_path / "steps.csv", noisy)
+    back = read_measurements(path, spec)
+    np.testing.assert_array_equal(back.sample_ids, noisy.sample_ids)
+    np.testing.assert_allclose(back.tips, noisy.tips, rtol=1e-14)
+    assert "2 step responses of 0.2 s sampled at 25 Hz" in noisy.source
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "expected"),
+    [
+        ({"steps": -1}, "steps = -1 [-] must be an integer >= 0"),
+        ({"steps": 1, "duration": 0.0}, "step duration 0.0 s is outside (0, 60] s"),
+        ({"steps": 1, "rate": 5000.0}, "step sampling rate 5000.0 Hz is outside (0, 1000] Hz"),
+    ],
+)
+def test_simulated_step_responses_refuse_bad_arguments(kwargs, expected):
+    with pytest.raises(SoftarmInputError) as info:
+        simulate_measurements(default_arm(), 2, 0.0, workers=1, **kwargs)
+    assert expected in str(info.value)
+
+
 # ----------------------------------------------------------------------------------------------- target points
 def test_load_targets_reads_millimetres_into_metres_in_any_column_order(tmp_path):
     path = tmp_path / "targets.csv"

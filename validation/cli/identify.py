@@ -20,9 +20,7 @@ if TYPE_CHECKING:
 
     from validation.studies.identification import IdentificationResult
 
-ARM_FILE = "identified_arm.toml"
-REPORT_FILE = "identify.json"
-FIGURE_FILE = "residuals.png"
+from validation.studies.identification.output import ARM_FILE, FIGURE_FILE, REPORT_FILE
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -36,10 +34,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--parameters",
         default=None,
-        help="comma-separated parameters to fit (default: all 21); groups: "
+        help="comma-separated parameters to fit (default: the 21 static ones, and damping_ratio, time_constant when "
+        "the data hold step responses); groups: "
         + ", ".join(GROUPS)
         + "; single ones: shear_modulus, density, tip_mass, area_scale[k], modulus_scale[k], base_rotation_x/y/z, "
-        "base_position[k]",
+        "base_position[k]; in time: damping_ratio, time_constant, dead_time",
     )
     p.add_argument(
         "--holdout", type=float, default=0.2, help=f"share of samples held out, in (0, {MAX_HOLDOUT:g}] (default 0.2)"
@@ -63,20 +62,18 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from softarm_fem.provenance import package_versions, sha256_file, write_json
-    from softarm_fem.spec_io import write_arm
+    from softarm_fem.provenance import write_json
     from validation.cli.calibrate import check_scheduler
     from validation.studies.identification import (
-        DEFAULT_PARAMETERS,
         MAX_HOLDOUT,
         identify,
-        plot_residuals,
         resolve_parameters,
     )
+    from validation.studies.identification.output import write_identification
     from validation.studies.measurements import read_measurements
-    from validation.units import MM, to_mm
+    from validation.units import MM
 
-    parameters = resolve_parameters(args.parameters if args.parameters is not None else DEFAULT_PARAMETERS)
+    parameters = None if args.parameters is None else resolve_parameters(args.parameters)
     if not (0.0 < args.holdout <= MAX_HOLDOUT):
         raise SoftarmInputError(f"--holdout {args.holdout:g} must be in (0, {MAX_HOLDOUT:g}]")
     if args.noise_mm is not None and not (math.isfinite(args.noise_mm) and args.noise_mm > 0.0):
@@ -101,28 +98,12 @@ def run(args: argparse.Namespace) -> int:
         scheduler=args.scheduler,
         log=lambda line: term.print(line, soft_wrap=True),
     )
-    comments = [
-        "identified by softarm identify: the FE model's parameters fitted to measured tips",
-        f"data: {args.data} (sha256 {sha256_file(args.data)}), {len(data)} samples",
-        f"start arm: {args.arm or 'the embedded default arm'} (hash {spec.spec_hash})",
-        f"fit: {result.n_fit} samples, {result.n_heldout} held out (fraction {args.holdout:g}, seed {args.seed}), "
-        f"loss {result.loss}; residual RMS {to_mm(result.fit_rms):.4f} mm (fit), {to_mm(result.heldout_rms):.4f} mm "
-        "(held out) per coordinate",
-        f"fitted: {', '.join(result.identifiable) or 'none'}",
-        *[f"left at the start value (unidentifiable): {n}: {r}" for n, r in result.unidentifiable.items()],
-        *([] if result.converged else [f"the fit stopped before converging: {result.message}"]),
-        "every other field is the start arm's",
-        f"softarm version: {package_versions().get('softarm') or 'not installed'}",
-    ]
-    out.mkdir(parents=True, exist_ok=True)
-    arm_path = write_arm(out / ARM_FILE, result.spec, comments)
-    report = result.to_json()
-    write_json(out / REPORT_FILE, report)
+    paths = write_identification(out, result, args.data, len(data), args.arm or "the embedded default arm",
+                                 args.holdout, args.seed)  # fmt: skip
     if args.json:
-        write_json(args.json, report)
-    figure = plot_residuals(result, out / FIGURE_FILE)
+        write_json(args.json, result.to_json())
     print_report(result, term)
-    term.print(f"wrote {arm_path}, {out / REPORT_FILE}, {figure}", soft_wrap=True)
+    term.print(f"wrote {paths['arm']}, {paths['report']}, {paths['figure']}", soft_wrap=True)
     return 0 if result.converged else 1  # a fit that stopped at its evaluation limit is not a result to trust
 
 
@@ -141,12 +122,13 @@ def print_report(result: IdentificationResult, term: Console) -> None:
     term.print(tab)
     for name, reason in result.unidentifiable.items():
         term.print(f"left at its start value: {name}: {reason}", soft_wrap=True)
+    from validation.studies.identification.result import summary_line
+
     worst = max((r.max for r in result.heldout_by_payload), default=float("nan"))
     term.print(
-        f"{len(result.identifiable)} of {len(result.estimates)} parameters identified; residual RMS "
-        f"{to_mm(result.fit_rms):.3f} mm on {result.n_fit} fit samples, {to_mm(result.heldout_rms):.3f} mm on "
-        f"{result.n_heldout} held out (max {to_mm(worst):.3f} mm); {result.fe_solves} FE solves in "
-        f"{result.wall_s:.0f} s" + ("" if result.converged else f"; the fit did not converge: {result.message}"),
+        f"{len(result.identifiable)} of {len(result.estimates)} parameters identified; {summary_line(result)}; "
+        f"largest held-out static residual {to_mm(worst):.3f} mm"
+        + ("" if result.converged else f"; the fit did not converge: {result.message}"),
         soft_wrap=True,
     )
 

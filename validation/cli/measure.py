@@ -24,6 +24,8 @@ from validation.units import GRAM, MM, to_g
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    from validation.studies.measurements import STEP_DURATION, STEP_RATE
+
     p = sub.add_parser("measure", help="simulate tip measurements on the FE ground truth and write them as CSV")
     p.add_argument("--samples", type=positive_int, required=True, help="scrambled-Sobol pressure sets")
     p.add_argument("--noise-mm", type=float, required=True, help="std of the Gaussian noise per coordinate [mm]")
@@ -32,6 +34,21 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--payloads",
         default=PAYLOADS_DEFAULT,
         help=f"payloads [g] the samples cycle through (default {PAYLOADS_DEFAULT})",
+    )
+    p.add_argument(
+        "--steps",
+        type=int,
+        default=0,
+        help="also this many step responses in time, on the time-domain FE plant (default 0: static samples only)",
+    )
+    p.add_argument(
+        "--duration", type=float, default=STEP_DURATION, help=f"[s] of each step response (default {STEP_DURATION:g})"
+    )
+    p.add_argument(
+        "--rate",
+        type=float,
+        default=STEP_RATE,
+        help=f"[Hz] sampling rate of the step responses (default {STEP_RATE:g})",
     )
     p.add_argument("--out", type=output_file, required=True, metavar="CSV", help="the measurement file to write")
     p.add_argument("--scheduler", default=None, metavar="ADDR", help="Dask scheduler address, e.g. tcp://host:8786")
@@ -49,6 +66,8 @@ def run(args: argparse.Namespace) -> int:
 
     if not (math.isfinite(args.noise_mm) and args.noise_mm >= 0.0):
         raise SoftarmInputError(f"--noise-mm {args.noise_mm:g} must be a finite number >= 0 mm")
+    if args.steps < 0:
+        raise SoftarmInputError(f"--steps {args.steps} must be an integer >= 0 (step responses)")
     payloads_g = parse_list(args.payloads, "--payloads", "g")
     plausible = PLAUSIBLE["mass"]
     for g in payloads_g:
@@ -69,6 +88,9 @@ def run(args: argparse.Namespace) -> int:
         payloads=[g * GRAM for g in payloads_g],
         workers=args.workers,
         scheduler=args.scheduler,
+        steps=args.steps,
+        duration=args.duration,
+        rate=args.rate,
     )
     comments = [
         "written by softarm measure: a simulated experiment on the FE ground truth",
@@ -78,16 +100,21 @@ def run(args: argparse.Namespace) -> int:
         f"samples: {args.samples}",
         f"payloads [g]: {','.join(f'{g:g}' for g in payloads_g)}",
         f"noise [mm]: {args.noise_mm:g}",
+        *([f"step responses: {args.steps} of {args.duration:g} s at {args.rate:g} Hz"] if args.steps else []),
         f"seed: {args.seed}",
         f"softarm version: {package_versions().get('softarm') or 'not installed'}",
     ]
     path = write_measurements(args.out, m, comments)
     wall = time.perf_counter() - started
+    n_static = len(m.static_rows()) - len(m.series_rows())
     left_out = (
-        f" ({args.samples - len(m)} FE solves did not converge and were left out)" if len(m) < args.samples else ""
+        f" ({args.samples - n_static} FE solves did not converge and were left out)" if n_static < args.samples else ""
+    )
+    series = (
+        f" (of them {len(m) - len(m.static_rows())} in {len(m.series_rows())} step responses)" if args.steps else ""
     )
     console().print(
-        f"wrote {len(m)} measurements{left_out} at payloads {','.join(f'{g:g}' for g in payloads_g)} g, noise "
+        f"wrote {len(m)} measurements{series}{left_out} at payloads {','.join(f'{g:g}' for g in payloads_g)} g, noise "
         f"{args.noise_mm:g} mm, seed {args.seed} to {path} ({wall:.1f} s)",
         soft_wrap=True,  # one line, whatever the terminal's width
     )
@@ -96,6 +123,7 @@ def run(args: argparse.Namespace) -> int:
             args.json,
             {
                 "rows": len(m),
+                "step_responses": len(m.series_rows()),
                 "payloads_g": payloads_g,
                 "noise_mm": args.noise_mm,
                 "seed": args.seed,

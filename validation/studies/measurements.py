@@ -25,6 +25,7 @@ import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -58,6 +59,13 @@ REQUIRED_COLUMNS: dict[str, str] = {
 """The columns every measurement file has: name (with its unit) -> dimension."""
 OPTIONAL_COLUMNS: dict[str, str] = {"time_s": "time", "sample_id": INTEGER}
 """Columns a measurement file may have: a step response's time and the id of the series a row belongs to."""
+
+STEP_DURATION = 3.0
+"""[s] default length of a simulated step response: ~4 periods of the default arm's first modes (1.1-1.5 Hz)."""
+STEP_RATE = 50.0
+"""[Hz] default sampling rate of a simulated step response: ~40 samples per period of the first modes."""
+MAX_STEP_DURATION = 60.0  # [s] longest simulated step response
+MAX_STEP_RATE = 1000.0  # [Hz] fastest sampling of a simulated step response (a motion-capture system's range)
 
 FE_CHUNK = 16
 """[-] FE samples per task of `simulate_measurements`: each chunk is solved on a plant of its own (warm-started
@@ -233,6 +241,20 @@ class Measurements:
             sample_ids=None if self.sample_ids is None else self.sample_ids[rows],
         )
 
+    def static_rows(self) -> np.ndarray:
+        """Row indices of the static poses: every row without sample ids; with them, the first row of each series
+        (a series starts at rest in static equilibrium under its first row's pressures)."""
+        if self.sample_ids is None:
+            return np.arange(len(self))
+        return np.sort(np.unique(self.sample_ids, return_index=True)[1])
+
+    def series_rows(self) -> list[np.ndarray]:
+        """Row indices of each series of two or more rows (a response in time), in ascending sample id."""
+        if self.sample_ids is None:
+            return []
+        rows = [np.flatnonzero(self.sample_ids == sid) for sid in np.unique(self.sample_ids)]
+        return [r for r in rows if len(r) >= 2]
+
     def split(self, holdout_fraction: float, seed: int) -> tuple[Measurements, Measurements]:
         """(fit, held-out): a random `holdout_fraction` of the series held out, deterministic for `seed`.
 
@@ -243,6 +265,11 @@ class Measurements:
         Raises:
             SoftarmInputError: the fraction is not in (0, 1), or there are fewer than two series.
         """
+        held = self.heldout_mask(holdout_fraction, seed)
+        return self.subset(~held), self.subset(held)
+
+    def heldout_mask(self, holdout_fraction: float, seed: int) -> np.ndarray:
+        """(N,) bool: the rows `split` holds out."""
         if not 0.0 < holdout_fraction < 1.0:
             raise SoftarmInputError(f"holdout fraction {holdout_fraction!r} must be in (0, 1)")
         series = self.sample_ids if self.sample_ids is not None else np.arange(len(self))
@@ -251,8 +278,7 @@ class Measurements:
             kind = "sample_id series" if self.sample_ids is not None else "rows"
             raise SoftarmInputError(f"cannot split {self.source or 'measurements'}: {len(ids)} {kind}; at least 2")
         n_held = min(max(1, round(holdout_fraction * len(ids))), len(ids) - 1)
-        held = np.isin(series, np.random.default_rng(seed).permutation(ids)[:n_held])
-        return self.subset(~held), self.subset(held)
+        return np.isin(series, np.random.default_rng(seed).permutation(ids)[:n_held])
 
 
 def read_measurements(path: str | Path, spec: ArmSpec | None = None) -> Measurements:
@@ -354,8 +380,12 @@ def simulate_measurements(
     payloads: Sequence[float] = (0.0, 0.1, 0.2, 0.3),
     workers: int | None = None,
     scheduler: str | None = None,
+    steps: int = 0,
+    duration: float = STEP_DURATION,
+    rate: float = STEP_RATE,
 ) -> Measurements:
-    """A simulated experiment: static FE tips at scrambled-Sobol pressure sets, plus Gaussian measurement noise.
+    """A simulated experiment: static FE tips at scrambled-Sobol pressure sets, plus Gaussian measurement noise, and
+    optionally step responses in time.
 
     Sample i has pressures `lower + u_i (upper - lower)`, u the scrambled Sobol sequence in 6 dimensions, and
     payload `payloads[i % len(payloads)]`. Its tip is the FE ground truth's (`fidelity_levels.fem.FEModel` with
@@ -368,6 +398,15 @@ def simulate_measurements(
     of its own, so the tips are the same whatever the workers. A sample whose FE solve does not converge has no
     ground truth: it is left out (its noise draw is not reused), and `source` says how many.
 
+    With `steps` > 0 the experiment also holds that many step responses on the time-domain FE plant
+    (`fidelity_levels.time_fe.replay`: inertia, pneumatic lag and creep): series k rests at pressure set a_k, is
+    commanded b_k at t = 0, and is sampled at `rate` for `duration` (rows at t = 0, 1/rate, ...); a_k, b_k are
+    points 2k, 2k+1 of a second scrambled-Sobol design (from a third seed stream, so the static samples do not
+    change), the payload cycles through `payloads`, and the noise of its rows is drawn from a fourth stream. Every
+    row then carries a `sample_id` and a `time_s`: each static sample is a series of one row at t = 0 (ids 0 ..
+    samples - 1, a sample that did not converge leaving a gap), the step responses follow (ids after them). A step
+    response that does not converge is left out whole.
+
     Args:
         spec: the arm.
         samples: pressure sets [-], >= 1.
@@ -376,12 +415,17 @@ def simulate_measurements(
         payloads: the payloads the samples cycle through [kg], each in the plausible range of a soft arm.
         workers: local FE worker processes (default one per core).
         scheduler: a Dask scheduler address, or None.
+        steps: step responses [-], >= 0.
+        duration: [s] of each step response, in (0, `MAX_STEP_DURATION`].
+        rate: [Hz] sampling rate of the step responses, in (0, `MAX_STEP_RATE`].
 
     Returns:
-        `Measurements` without times, `source` naming the arm hash, samples, payloads, noise and seed.
+        `Measurements` (with times and sample ids if `steps` > 0), `source` naming the arm hash, samples, payloads,
+        noise, steps and seed.
 
     Raises:
-        SoftarmInputError: samples < 1, noise negative or not finite, payloads empty or implausible.
+        SoftarmInputError: samples < 1, noise negative or not finite, payloads empty or implausible, steps < 0, a
+            duration or rate outside its range.
     """
     from scipy.stats import qmc
 
@@ -401,7 +445,13 @@ def simulate_measurements(
                 f"payload {to_g(m):g} g is outside the plausible range [{to_g(plausible.lo):g}, "
                 f"{to_g(plausible.hi):g}] g for a soft arm"
             )
-    design_seed, noise_seed = np.random.SeedSequence(seed).spawn(2)
+    if not (isinstance(steps, int | np.integer) and not isinstance(steps, bool) and steps >= 0):
+        raise SoftarmInputError(f"steps = {steps!r} [-] must be an integer >= 0")
+    if not (isinstance(duration, int | float) and math.isfinite(duration) and 0.0 < duration <= MAX_STEP_DURATION):
+        raise SoftarmInputError(f"step duration {duration!r} s is outside (0, {MAX_STEP_DURATION:g}] s")
+    if not (isinstance(rate, int | float) and math.isfinite(rate) and 0.0 < rate <= MAX_STEP_RATE):
+        raise SoftarmInputError(f"step sampling rate {rate!r} Hz is outside (0, {MAX_STEP_RATE:g}] Hz")
+    design_seed, noise_seed, step_design_seed, step_noise_seed = np.random.SeedSequence(seed).spawn(4)
     lower, upper = spec.pressure_bounds
     with warnings.catch_warnings():  # balance properties need n = 2^k; any n is still a low-discrepancy design
         warnings.filterwarnings("ignore", message=".*balance properties of Sobol.*")
@@ -413,16 +463,104 @@ def simulate_measurements(
     with make_executor(scheduler, workers) as ex:
         futures = [ex.submit(solve_chunk, spec, None, default_plant_factory, pressures[c], payload[c]) for c in chunks]
         results = [f.result() for f in futures]
+        series = (
+            _step_responses(ex, spec, steps, duration, rate, noise, m_set, step_design_seed, step_noise_seed)
+            if steps
+            else None
+        )
     tips = np.concatenate([r["tip"] for r in results])
     ok = np.concatenate([r["converged"] for r in results])
     failed = "" if ok.all() else f"; {int((~ok).sum())} FE solves did not converge and were left out"
-    return Measurements(
+    static = Measurements(
         pressures=pressures[ok],
         payloads=payload[ok],
         tips=(tips + noise * e)[ok],
-        source=(
-            f"simulated on the FE ground truth of arm '{spec.name}' (hash {spec.spec_hash}): {samples} scrambled-Sobol "
-            f"pressure sets at payloads {', '.join(f'{to_g(m):g}' for m in m_set)} g, Gaussian noise "
-            f"{to_mm(noise):g} mm per coordinate, seed {seed}{failed}"
-        ),
+        times=np.zeros(int(ok.sum())) if steps else None,
+        sample_ids=np.flatnonzero(ok) if steps else None,
+    )
+    steps_text = ""
+    if series is not None:
+        static = concatenate(static, series[0])
+        steps_text = (
+            f", {steps} step responses of {duration:g} s sampled at {rate:g} Hz on the time-domain FE plant "
+            f"(inertia, pneumatic lag, creep){series[1]}"
+        )
+    source = (
+        f"simulated on the FE ground truth of arm '{spec.name}' (hash {spec.spec_hash}): {samples} scrambled-Sobol "
+        f"pressure sets at payloads {', '.join(f'{to_g(m):g}' for m in m_set)} g{failed}{steps_text}, Gaussian "
+        f"noise {to_mm(noise):g} mm per coordinate, seed {seed}"
+    )
+    return dataclasses.replace(static, source=source)
+
+
+def _step_responses(
+    ex: Any,
+    spec: ArmSpec,
+    steps: int,
+    duration: float,
+    rate: float,
+    noise: float,
+    payloads: np.ndarray,
+    design_seed: np.random.SeedSequence,
+    noise_seed: np.random.SeedSequence,
+) -> tuple[Measurements, str]:
+    """The step responses of `simulate_measurements` (ids from `samples` of the caller are assigned later), and a
+    note on the ones left out."""
+    from scipy.stats import qmc
+
+    lower, upper = spec.pressure_bounds
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*balance properties of Sobol.*")
+        u = qmc.Sobol(d=NUM_CHAMBERS, scramble=True, seed=np.random.default_rng(design_seed)).random(2 * steps)
+    ends = lower + u * (upper - lower)
+    times = np.arange(int(math.floor(duration * rate + 1e-9)) + 1) / rate
+    commands = [
+        np.vstack([ends[2 * k], np.repeat(ends[2 * k + 1][None, :], len(times) - 1, axis=0)]) for k in range(steps)
+    ]
+    payload = payloads[np.arange(steps) % len(payloads)]
+    futures = [ex.submit(replay_series, spec, None, commands[k], times, float(payload[k])) for k in range(steps)]
+    tips = [f.result() for f in futures]
+    e = np.random.default_rng(noise_seed).standard_normal((steps, len(times), 3))
+    ok = [k for k in range(steps) if np.isfinite(tips[k]).all()]
+    n = len(times)
+    m = Measurements(
+        pressures=np.concatenate([commands[k] for k in ok]) if ok else np.zeros((0, NUM_CHAMBERS)),
+        payloads=np.repeat(payload[ok], n),
+        tips=np.concatenate([tips[k] + noise * e[k] for k in ok]) if ok else np.zeros((0, 3)),
+        times=np.tile(times, len(ok)),
+        sample_ids=np.repeat(np.asarray(ok, dtype=int), n),
+    )
+    note = "" if len(ok) == steps else f" ({steps - len(ok)} did not converge and were left out)"
+    return m, note
+
+
+def replay_series(spec: ArmSpec, settings: Any, pressures: np.ndarray, times: np.ndarray, payload: float) -> np.ndarray:
+    """`fidelity_levels.time_fe.replay` of one series as an executor task: its tips (K, 3) [m], NaN throughout if the
+    FE did not converge (a task must not raise for one bad parameter vector)."""
+    from fidelity_levels.time_fe import replay
+    from softarm_fem.beam import SolverNotConvergedError
+
+    try:
+        return replay(spec, pressures, times, payload, settings)
+    except SolverNotConvergedError:
+        return np.full((len(times), 3), np.nan)
+
+
+def concatenate(first: Measurements, second: Measurements) -> Measurements:
+    """The rows of `first`, then those of `second` (both with times and sample ids, or both without); the sample ids
+    of `second` are shifted past the largest of `first`, so its series stay separate."""
+    if (first.sample_ids is None) != (second.sample_ids is None):
+        raise SoftarmInputError("cannot join measurements with sample ids to measurements without")
+    ids = None
+    if first.sample_ids is not None and second.sample_ids is not None:
+        shift = int(first.sample_ids.max()) + 1 if len(first) else 0
+        ids = np.concatenate([first.sample_ids, np.asarray(second.sample_ids, dtype=int) + shift])
+    times = None if first.times is None or second.times is None else np.concatenate([first.times, second.times])
+    return Measurements(
+        pressures=np.concatenate([first.pressures, second.pressures]),
+        payloads=np.concatenate([first.payloads, second.payloads]),
+        tips=np.concatenate([first.tips, second.tips]),
+        times=times,
+        sample_ids=ids,
+        source=first.source,
     )

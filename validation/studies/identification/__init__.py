@@ -17,6 +17,9 @@ the beam stiffnesses ~ mu, softarm_fem.sections; loads m g):
 - The base position is a plain offset of every tip, the mounting angles a rotation about the base (which, unlike a
   rigid rotation, also tilts gravity relative to the arm): both separable.
 
+Step responses (a sample_id series of two or more rows) add what the statics cannot see: the damping ratio and the
+actuation time constant (and, when named, the dead time), fitted in a second stage on the time-domain FE plant.
+
 Modules: `parameters` (what can be fitted, and the least-squares variables), `identifiability` (standard errors,
 correlations, singular values; which parameters are unidentifiable), `fit` (`identify`), `result`
 (`IdentificationResult`), `figure` (the held-out residual plot).
@@ -26,6 +29,7 @@ from .figure import plot_residuals
 from .fit import FD_STEP, LOSSES, MAX_HOLDOUT, identify
 from .identifiability import NULL_RATIO, SE_THRESHOLD, Statistics, Verdict, select, statistics
 from .parameters import (
+    DEFAULT_DYNAMIC_PARAMETERS,
     DEFAULT_PARAMETERS,
     GROUPS,
     PARAMETERS,
@@ -35,9 +39,10 @@ from .parameters import (
     rotation_angles,
     valid_names,
 )
-from .result import IdentificationResult, ParameterEstimate, PayloadResidual
+from .result import IdentificationResult, ParameterEstimate, PayloadResidual, SeriesFit
 
 __all__ = [
+    "DEFAULT_DYNAMIC_PARAMETERS",
     "DEFAULT_PARAMETERS",
     "FD_STEP",
     "GROUPS",
@@ -50,6 +55,7 @@ __all__ = [
     "Parameter",
     "ParameterEstimate",
     "PayloadResidual",
+    "SeriesFit",
     "Statistics",
     "Verdict",
     "apply_values",

@@ -3,10 +3,10 @@
 The residual is r(x) = (tips_measured - tips_FE(x)) / noise over the fit split, stacked (3 N numbers), in the
 dimensionless variables x of `parameters.Parameter` (0 at the start arm). `scipy.optimize.least_squares` (trust
 region reflective, with the parameters' bounds) minimises it with our own Jacobian: forward differences in x with
-step `FD_STEP`, whose FE evaluations (one task per parameter vector: a fresh FE model solving every fit sample,
-warm-started along `fidelity_levels.fem.warm_start_order`, so that a task's tips depend on its spec alone) run in
-parallel on `fidelity_levels.sweep.make_executor`. The trial point least_squares evaluated last is kept, so a
-Jacobian at an accepted point costs n tasks, not n + 1.
+step `Parameter.fd_step` (`FD_STEP` for the statics), whose FE evaluations (one task per parameter vector: a fresh
+FE model solving every fit sample, warm-started along `fidelity_levels.fem.warm_start_order`, so that a task's tips
+depend on its spec alone) run in parallel on `fidelity_levels.sweep.make_executor`. The trial point least_squares
+evaluated last is kept, so a Jacobian at an accepted point costs n tasks, not n + 1.
 
 Which parameters the data determine is decided twice with `identifiability.select`. Before the fit (`screen`), from
 the start arm's Jacobian and the declared noise: a parameter that is hopeless already there is left out, because a
@@ -16,6 +16,15 @@ a parameter found unidentifiable is put back to its start value and the rest ref
 is identifiable. A trial point at which an FE solve
 does not converge counts as a very bad fit (`PENALTY`), so the trust region shrinks away from it; the start point
 and every Jacobian must converge, or `SolverNotConvergedError` is raised.
+
+Step responses (series of two or more rows, `Measurements.series_rows`) add a second stage: the parameters of the
+arm in time (`Parameter.dynamic`: the damping ratio, the actuation time constant, the dead time), which the statics
+do not see, fitted the same way to the series' rows after the first, each series replayed on the time-domain FE
+plant (`fidelity_levels.time_fe.replay`, one task per series) with the statics identified in the first stage. A
+series' first row is a static pose (the arm rests under its pressures) and joins the first stage. The stages are
+sequential because the statics do not depend on the dynamic parameters at all; the dynamic standard errors are
+then conditional on the identified statics. Static poses and step responses are each split into fit and held-out
+with the same fraction and seed.
 """
 
 from __future__ import annotations
@@ -24,6 +33,7 @@ import math
 import time
 from collections import OrderedDict
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -33,11 +43,19 @@ from fidelity_levels.sweep import default_plant_factory, make_executor, solve_ch
 from softarm_fem.beam import SolverNotConvergedError
 from softarm_fem.errors import SoftarmInputError
 from softarm_fem.spec import ArmSpec, validate_payload
-from validation.units import to_mm
+from validation.studies.measurements import replay_series
+from validation.units import to_g, to_mm
 
 from .identifiability import NULL_RATIO, SE_THRESHOLD, Statistics, Verdict, select, statistics
-from .parameters import DEFAULT_PARAMETERS, Parameter, apply_values, resolve_parameters
-from .result import IdentificationResult, ParameterEstimate, payload_residuals, rms
+from .parameters import (
+    DEFAULT_DYNAMIC_PARAMETERS,
+    DEFAULT_PARAMETERS,
+    FD_STEP,
+    Parameter,
+    apply_values,
+    resolve_parameters,
+)
+from .result import IdentificationResult, ParameterEstimate, SeriesFit, payload_residuals, rms, summary_line
 
 if TYPE_CHECKING:
     import concurrent.futures as cf
@@ -49,11 +67,6 @@ LOSSES = ("linear", "soft_l1", "huber", "cauchy", "arctan")
 
 MAX_HOLDOUT = 0.9
 """[-] largest held-out fraction: at least a tenth of the data stays for the fit."""
-
-FD_STEP = 1e-3
-"""[-] forward-difference step in x: 0.02 % of a modulus or scale, 0.1 g of tip mass, 5e-5 rad, 10 um. The tips
-then move by ~5-20 um, far above the FE's path-dependent round-off (~3e-10 m, fidelity_levels.sweep.workers), and
-the truncation error is ~FD_STEP relative: it changes the steps, not the optimum."""
 
 ROBUST_SCALE = 3.0
 """[noise std] residual at which a robust loss ("soft_l1", ...) turns from quadratic to linear."""
@@ -76,7 +89,7 @@ _TOLERANCES = {"ftol": 1e-6, "xtol": 1e-6, "gtol": 1e-8}
 def identify(
     start_spec: ArmSpec,
     data: Measurements,
-    parameters: Sequence[str | Parameter] | str = DEFAULT_PARAMETERS,
+    parameters: Sequence[str | Parameter] | str | None = None,
     holdout_fraction: float = 0.2,
     seed: int = 0,
     loss: str = "linear",
@@ -94,10 +107,13 @@ def identify(
 
     Args:
         start_spec: the arm description to start from (the lab's TOML); parameters not fitted keep its values.
-        data: the measurements (static tips: rows without `sample_ids`); pressures within the start arm's bounds.
+        data: the measurements: static poses (rows without `sample_ids`, or series of one row) and, optionally, step
+            responses (series of two or more rows, each at one payload); pressures within the start arm's bounds.
         parameters: names (`parameters.PARAMETERS`, or a group of `parameters.GROUPS`), `Parameter`s, or one
-            comma-separated string.
-        holdout_fraction: share of the samples held out to check the identified arm, in (0, 0.9].
+            comma-separated string; default `DEFAULT_PARAMETERS`, plus `DEFAULT_DYNAMIC_PARAMETERS` when the data
+            hold step responses.
+        holdout_fraction: share of the static poses, and of the step responses, held out to check the identified
+            arm, in (0, 0.9].
         seed: seed of the fit / held-out split (`Measurements.split`).
         loss: "linear" (least squares) or a robust loss of `scipy.optimize.least_squares` ("soft_l1", ...).
         noise: residual scale [m], the measurement noise per coordinate; default the start arm's `sensing.noise`.
@@ -116,12 +132,15 @@ def identify(
         `IdentificationResult`.
 
     Raises:
-        SoftarmInputError: an unknown parameter, a holdout outside (0, 0.9], an unknown loss, bad data, or fewer
-            fit residuals than parameters.
+        SoftarmInputError: an unknown parameter, a holdout outside (0, 0.9], an unknown loss, bad data, a dynamic
+            parameter without step responses, or fewer fit residuals than parameters.
         SolverNotConvergedError: the FE model of the start arm, or of a Jacobian's perturbed arm, did not converge.
     """
     t0 = time.perf_counter()
     say = log or (lambda _: None)
+    series_in_data = bool(data.series_rows())
+    if parameters is None:
+        parameters = (*DEFAULT_PARAMETERS, *(DEFAULT_DYNAMIC_PARAMETERS if series_in_data else ()))
     params = resolve_parameters(parameters)
     if loss not in LOSSES:
         raise SoftarmInputError(f"loss {loss!r} is not one of {', '.join(LOSSES)}")
@@ -134,45 +153,146 @@ def identify(
             "none is given)"
         )
     _check_data(start_spec, data)
-    fit_data, held = data.split(holdout_fraction, seed)
-    n = len(params)
-    if 3 * len(fit_data) <= n:
+    static_params = tuple(p for p in params if not p.dynamic)
+    dynamic_params = tuple(p for p in params if p.dynamic)
+    if dynamic_params and not series_in_data:
         raise SoftarmInputError(
-            f"{len(fit_data)} fit samples ({3 * len(fit_data)} coordinates) cannot determine {n} parameters and the "
+            f"{', '.join(p.name for p in dynamic_params)} act on the arm in time only: the data hold no step response "
+            "(a sample_id series of two or more rows); give step responses or leave them out of the parameters"
+        )
+    held_mask = _heldout_mask(data, holdout_fraction, seed)
+    series = data.series_rows()
+    fit_series = [r for r in series if not held_mask[r[0]]]
+    held_series = [r for r in series if held_mask[r[0]]]
+    poses = data.static_rows()
+    fit_poses, held_poses = poses[~held_mask[poses]], poses[held_mask[poses]]
+    n = len(static_params)
+    if static_params and 3 * len(fit_poses) <= n:
+        raise SoftarmInputError(
+            f"{len(fit_poses)} fit samples ({3 * len(fit_poses)} coordinates) cannot determine {n} parameters and the "
             f"noise; give more than {n // 3 + 1} samples to the fit or fit fewer parameters"
         )
-    say(f"identifying {n} parameters on {len(fit_data)} fit samples ({len(held)} held out), loss {loss}")
-    names = [p.name for p in params]
-    reasons: dict[str, str] = {}
+    say(
+        f"identifying {len(params)} parameters on {len(fit_poses)} fit samples ({len(held_poses)} held out)"
+        + (f" and {len(fit_series)} step responses ({len(held_series)} held out)" if dynamic_params else "")
+        + f", loss {loss}"
+    )
+    cfg = _StageConfig(noise, loss, max_nfev, se_threshold, null_ratio, screen, say)
     with make_executor(scheduler, workers) as pool:
-        ev = _Evaluator(start_spec, params, fit_data, settings, pool, noise, say)
-        x = np.zeros(n)
-        active = list(range(n))
-        if screen:
-            x0 = ev.start_x(x, active)
-            keep, removed = select(
-                ev.jacobian(x0, active), ev.residual(x0), params, ev.values(x0), se_threshold, null_ratio, noise**2
+        spec, stages = start_spec, []
+        if static_params:
+            stage = _fit_stage(
+                _Evaluator(spec, static_params, _Poses(data, fit_poses, settings), pool, noise, say), cfg
             )
-            why = f" (predicted at the start arm for {to_mm(noise):g} mm noise)"
-            active = _drop(active, keep, removed, reasons, say, why)
-        final: Statistics | None = None
-        message, converged = "", True
-        while active:
-            x, message, converged = ev.fit(x, active, loss, max_nfev)
-            jac, resid = ev.jacobian(x, active), ev.residual(x)
-            fitted = [params[i] for i in active]
-            keep, removed = select(jac, resid, fitted, ev.values(x)[active], se_threshold, null_ratio)
-            if not removed:
-                final = statistics(jac, resid, [p.name for p in fitted])
-                break
-            x[[i for k, i in enumerate(active) if k not in keep]] = 0.0
-            active = _drop(active, keep, removed, reasons, say, "")
-            if active:
-                say(f"refitting the {len(active)} identifiable parameters")
-        spec = ev.spec(x)
-        overall = statistics(ev.jacobian(x, range(n)), ev.residual(x), names)  # every parameter, at the result
-        fit_rms = rms(ev.residual(x).reshape(-1, 3))
-        held_tips = ev.solve(spec, held.pressures, held.payloads)
+            spec = stage.spec
+            stages.append(stage)
+        series_fit = None
+        if dynamic_params:
+            say(f"identifying {len(dynamic_params)} parameters of the arm in time on {len(fit_series)} step responses")
+            ev = _Evaluator(spec, dynamic_params, _Series(data, fit_series, settings), pool, noise, say)
+            stage = _fit_stage(ev, cfg)
+            spec = stage.spec
+            stages.append(stage)
+            held_obs = _Series(data, held_series, settings)
+            held_res = held_obs.measured - held_obs.collect(held_obs.submit(pool, spec))
+            series_fit = SeriesFit(
+                n_fit=len(fit_series),
+                n_heldout=len(held_series),
+                fit_rms=stage.fit_rms,
+                heldout_rms=rms(held_res[np.isfinite(held_res).all(axis=1)]),
+                singular_values=stage.overall.singular_values,
+                simulated_s=ev.work,
+            )
+        held_obs_static = _Poses(data, held_poses, settings)
+        held_tips = held_obs_static.collect(held_obs_static.submit(pool, spec))
+    by_name = {e.name: e for stage in stages for e in stage.estimates}
+    estimates = tuple(by_name[p.name] for p in params)
+    static = next((st for st in stages if not st.dynamic), None)
+    held_res = data.tips[held_poses] - held_tips
+    ok = np.isfinite(held_res).all(axis=1)
+    result = IdentificationResult(
+        spec=spec,
+        start_spec=start_spec,
+        estimates=estimates,
+        fit_rms=static.fit_rms if static else float("nan"),
+        heldout_rms=rms(held_res[ok]),
+        heldout_by_payload=payload_residuals(held_res, data.payloads[held_poses]),
+        heldout_residuals=held_res,
+        heldout_payloads=np.asarray(data.payloads[held_poses], dtype=float),
+        singular_values=static.overall.singular_values if static else np.zeros(0),
+        correlation=static.final.correlation if static and static.final else np.zeros((0, 0)),
+        correlation_names=static.final.names if static and static.final else (),
+        noise=noise,
+        loss=loss,
+        n_fit=len(fit_poses),
+        n_heldout=len(held_poses),
+        fe_solves=int(sum(st.work for st in stages if not st.dynamic)) + len(held_poses),
+        jacobians=int(sum(st.jacobians for st in stages)),
+        wall_s=time.perf_counter() - t0,
+        message="; ".join(st.message for st in stages if st.message),
+        converged=all(st.converged for st in stages),
+        series=series_fit,
+    )
+    say(f"identified {len(result.identifiable)} of {len(params)} parameters: {summary_line(result)}")
+    return result
+
+
+@dataclass(frozen=True)
+class _StageConfig:
+    noise: float
+    loss: str
+    max_nfev: int
+    se_threshold: float
+    null_ratio: float
+    screen: bool
+    say: Callable[[str], Any]
+
+
+@dataclass(frozen=True)
+class _Stage:
+    """One least-squares stage: its parameters' estimates, the arm it ends at, and its statistics."""
+
+    spec: ArmSpec
+    estimates: tuple[ParameterEstimate, ...]
+    final: Statistics | None  # of the identified parameters at the optimum (None: none identifiable)
+    overall: Statistics  # of every parameter of the stage, at the optimum
+    fit_rms: float  # [m]
+    work: float  # FE solves (static) or simulated seconds (dynamic)
+    jacobians: int
+    message: str
+    converged: bool
+    dynamic: bool
+
+
+def _fit_stage(ev: _Evaluator, cfg: _StageConfig) -> _Stage:
+    """Screen, fit, and refit without the parameters found unidentifiable at the optimum (module docstring)."""
+    params, say, noise = ev.params, cfg.say, cfg.noise
+    n = len(params)
+    reasons: dict[str, str] = {}
+    x = np.zeros(n)
+    active = list(range(n))
+    if cfg.screen:
+        x0 = ev.start_x(x, active)
+        keep, removed = select(
+            ev.jacobian(x0, active), ev.residual(x0), params, ev.values(x0), cfg.se_threshold, cfg.null_ratio, noise**2
+        )
+        why = f" (predicted at the start arm for {to_mm(noise):g} mm noise)"
+        active = _drop(active, keep, removed, reasons, say, why)
+    final: Statistics | None = None
+    message, converged = "", True
+    while active:
+        x, message, converged = ev.fit(x, active, cfg.loss, cfg.max_nfev)
+        jac, resid = ev.jacobian(x, active), ev.residual(x)
+        fitted = [params[i] for i in active]
+        keep, removed = select(jac, resid, fitted, ev.values(x)[active], cfg.se_threshold, cfg.null_ratio)
+        if not removed:
+            final = statistics(jac, resid, [p.name for p in fitted])
+            break
+        x[[i for k, i in enumerate(active) if k not in keep]] = 0.0
+        active = _drop(active, keep, removed, reasons, say, "")
+        if active:
+            say(f"refitting the {len(active)} identifiable parameters")
+    overall = statistics(ev.jacobian(x, range(n)), ev.residual(x), [p.name for p in params])
     values = ev.values(x)
     std: dict[int, float | None] = dict.fromkeys(range(n))
     if final is not None:
@@ -190,35 +310,31 @@ def identify(
         )
         for i, p in enumerate(params)
     )
-    held_res = held.tips - held_tips
-    ok = np.isfinite(held_res).all(axis=1)
-    result = IdentificationResult(
-        spec=spec,
-        start_spec=start_spec,
+    return _Stage(
+        spec=ev.spec(x),
         estimates=estimates,
-        fit_rms=fit_rms,
-        heldout_rms=rms(held_res[ok]),
-        heldout_by_payload=payload_residuals(held_res, held.payloads),
-        heldout_residuals=held_res,
-        heldout_payloads=np.asarray(held.payloads, dtype=float),
-        singular_values=overall.singular_values,
-        correlation=final.correlation if final is not None else np.zeros((0, 0)),
-        correlation_names=final.names if final is not None else (),
-        noise=noise,
-        loss=loss,
-        n_fit=len(fit_data),
-        n_heldout=len(held),
-        fe_solves=ev.fe_solves,
+        final=final,
+        overall=overall,
+        fit_rms=rms(ev.residual(x).reshape(-1, 3)),
+        work=ev.work,
         jacobians=ev.jacobians,
-        wall_s=time.perf_counter() - t0,
         message=message,
         converged=converged,
+        dynamic=isinstance(ev.obs, _Series),
     )
-    say(
-        f"identified {len(result.identifiable)} of {n} parameters: fit RMS {to_mm(fit_rms):.3f} mm, held-out RMS "
-        f"{to_mm(result.heldout_rms):.3f} mm, {ev.fe_solves} FE solves, {result.wall_s:.0f} s"
-    )
-    return result
+
+
+def _heldout_mask(data: Measurements, fraction: float, seed: int) -> np.ndarray:
+    """(N,) bool: the held-out rows; the static poses (rows without ids, series of one row) and the step responses
+    are each split with `Measurements.split`'s rule, so each kind keeps its share in the fit."""
+    held = np.zeros(len(data), dtype=bool)
+    multi = np.zeros(len(data), dtype=bool)
+    for r in data.series_rows():
+        multi[r] = True
+    for rows in (np.flatnonzero(~multi), np.flatnonzero(multi)):
+        if len(rows):
+            held[rows] = data.subset(rows).heldout_mask(fraction, seed)
+    return held
 
 
 def _drop(
@@ -237,12 +353,7 @@ def _drop(
 
 
 def _check_data(spec: ArmSpec, data: Measurements) -> None:
-    """Refuse measurements the static FE model cannot be fitted to, naming the sample and the value."""
-    if getattr(data, "sample_ids", None) is not None:
-        raise SoftarmInputError(
-            f"{data.source or 'the measurements'} hold step responses (sample_id series); identify fits the static "
-            "FE model to static tips: give one row per static pose"
-        )
+    """Refuse measurements the FE model cannot be fitted to, naming the sample and the value."""
     p = np.asarray(data.pressures, dtype=float)
     spec.validate_pressures(p)
     validate_payload(np.asarray(data.payloads, dtype=float), len(p))
@@ -250,10 +361,65 @@ def _check_data(spec: ArmSpec, data: Measurements) -> None:
     bad = np.flatnonzero(~np.isfinite(tips).all(axis=1))
     if len(bad):
         raise SoftarmInputError(f"measured tip of sample {bad[0]} is not finite ({tips[bad[0]]} m)")
+    for rows in data.series_rows():
+        m = data.payloads[rows]
+        if not np.all(m == m[0]):
+            assert data.sample_ids is not None
+            raise SoftarmInputError(
+                f"step response sample_id {int(data.sample_ids[rows[0]])} changes its payload from {to_g(m[0]):g} g "
+                f"to {to_g(m[np.argmax(m != m[0])]):g} g; a series is one experiment at one payload"
+            )
+
+
+class _Poses:
+    """Static poses: rows `rows` of the data, each solved on the static FE model (one task per parameter vector: a
+    fresh FE model warm-started along its samples, so the tips depend on the spec alone)."""
+
+    def __init__(self, data: Measurements, rows: np.ndarray, settings: FESettings | None) -> None:
+        self.pressures = np.asarray(data.pressures[rows], dtype=float)
+        self.payloads = np.asarray(data.payloads[rows], dtype=float)
+        self.measured = np.asarray(data.tips[rows], dtype=float)
+        self.settings = settings
+        self.work = len(rows)  # FE solves per evaluation
+
+    def submit(self, pool: cf.Executor, spec: ArmSpec) -> list[cf.Future]:
+        if not len(self.pressures):
+            return []
+        return [pool.submit(solve_chunk, spec, self.settings, default_plant_factory, self.pressures, self.payloads)]
+
+    def collect(self, futures: Sequence[cf.Future]) -> np.ndarray:
+        """FE tips (N, 3) [m], NaN rows where not converged."""
+        if not futures:
+            return np.zeros((0, 3))
+        return np.asarray(futures[0].result()["tip"], dtype=float)
+
+
+class _Series:
+    """Step responses: each series (row indices `series`) replayed on the time-domain FE plant, one task each; the
+    observations are its rows after the first (the first, a static pose, belongs to the static stage)."""
+
+    def __init__(self, data: Measurements, series: Sequence[np.ndarray], settings: FESettings | None) -> None:
+        assert data.times is not None
+        self.series = [(data.pressures[r], data.times[r], float(data.payloads[r[0]])) for r in series]
+        self.measured = (
+            np.concatenate([data.tips[r[1:]] for r in series]) if len(series) else np.zeros((0, 3))
+        ).astype(float)
+        self.settings = settings
+        self.work = float(sum(t[-1] - t[0] for _, t, _ in self.series))  # simulated seconds per evaluation
+
+    def submit(self, pool: cf.Executor, spec: ArmSpec) -> list[cf.Future]:
+        return [pool.submit(replay_series, spec, self.settings, p, t, m) for p, t, m in self.series]
+
+    def collect(self, futures: Sequence[cf.Future]) -> np.ndarray:
+        """FE tips (N, 3) [m] of the rows after each series' first; NaN throughout a series that did not converge."""
+        if not futures:
+            return np.zeros((0, 3))
+        return np.concatenate([np.asarray(f.result(), dtype=float)[1:] for f in futures])
 
 
 class _Evaluator:
-    """FE tips of parameter vectors on the fit samples: the residual, the finite-difference Jacobian and their count.
+    """FE tips of parameter vectors on the fit observations (`_Poses` or `_Series`): the residual, the
+    finite-difference Jacobian and their count.
 
     Tips are cached by the exact x, and Jacobian columns by the x they were taken at (least_squares asks for the
     Jacobian at the point it just evaluated; a refit with fewer parameters reuses the columns it has).
@@ -265,17 +431,14 @@ class _Evaluator:
         self,
         start: ArmSpec,
         params: Sequence[Parameter],
-        data: Measurements,
-        settings: FESettings | None,
+        obs: _Poses | _Series,
         pool: cf.Executor,
         noise: float,
         log: Callable[[str], Any],
     ) -> None:
-        self.start, self.params, self.settings, self.pool = start, tuple(params), settings, pool
+        self.start, self.params, self.obs, self.pool = start, tuple(params), obs, pool
         self.noise, self.log = noise, log
-        self.pressures = np.asarray(data.pressures, dtype=float)
-        self.payloads = np.asarray(data.payloads, dtype=float)
-        self.tips_measured = np.asarray(data.tips, dtype=float)
+        self.tips_measured = obs.measured
         self.starts = np.array([p.get(start, start) for p in self.params])
         bounds = [p.bounds(s) for p, s in zip(self.params, self.starts, strict=True)]
         self.lower = np.array([p.to_x(b[0], s) for p, b, s in zip(self.params, bounds, self.starts, strict=True)])
@@ -283,7 +446,7 @@ class _Evaluator:
         self.cache: OrderedDict[bytes, np.ndarray] = OrderedDict()
         self.columns: dict[int, np.ndarray] = {}  # parameter index -> d(measured - FE)/dx at `columns_at`
         self.columns_at = b""
-        self.fe_solves = 0
+        self.work: float = 0  # FE solves (static poses) or simulated seconds (step responses) spent
         self.jacobians = 0
         self.t0 = time.perf_counter()
         self._base = np.zeros(len(self.params))
@@ -300,25 +463,14 @@ class _Evaluator:
         return apply_values(self.start, self.params, self.values(x))
 
     # ------------------------------------------------------------------------------------------------- tips
-    def solve(self, spec: ArmSpec, pressures: np.ndarray, payloads: np.ndarray) -> np.ndarray:
-        """FE tips (N, 3) [m] of `spec` (NaN rows where not converged), in one task."""
-        out = self.pool.submit(solve_chunk, spec, self.settings, default_plant_factory, pressures, payloads).result()
-        self.fe_solves += len(pressures)
-        return np.asarray(out["tip"], dtype=float)
-
     def tips(self, xs: Sequence[np.ndarray]) -> list[np.ndarray]:
-        """FE tips (N, 3) [m] on the fit samples for each x, the uncached ones solved in parallel (one task each)."""
+        """FE tips (N, 3) [m] of the observations for each x, the uncached ones' tasks all submitted at once."""
         keys = [np.asarray(x, dtype=float).tobytes() for x in xs]
         todo = {k: x for k, x in zip(keys, xs, strict=True) if k not in self.cache}
-        futures = {
-            k: self.pool.submit(
-                solve_chunk, self.spec(x), self.settings, default_plant_factory, self.pressures, self.payloads
-            )
-            for k, x in todo.items()
-        }
-        for k, fut in futures.items():
-            self.cache[k] = np.asarray(fut.result()["tip"], dtype=float)
-            self.fe_solves += len(self.pressures)
+        futures = {k: self.obs.submit(self.pool, self.spec(x)) for k, x in todo.items()}
+        for k, futs in futures.items():
+            self.cache[k] = self.obs.collect(futs)
+            self.work += self.obs.work
         out = [self.cache[k] for k in keys]
         for k in keys:
             self.cache.move_to_end(k)
@@ -340,7 +492,8 @@ class _Evaluator:
         if todo:
             points, steps = [x], []
             for i in todo:
-                h = FD_STEP if x[i] + FD_STEP <= self.upper[i] else -FD_STEP
+                step = self.params[i].fd_step
+                h = step if x[i] + step <= self.upper[i] else -step
                 xi = x.copy()
                 xi[i] += h
                 points.append(xi)
@@ -359,9 +512,13 @@ class _Evaluator:
             self.jacobians += 1
             self.log(
                 f"  Jacobian {self.jacobians}: fit RMS {to_mm(rms(self.tips_measured - base)):.4f} mm, "
-                f"{len(todo)} columns, {self.fe_solves} FE solves, {time.perf_counter() - self.t0:.0f} s"
+                f"{len(todo)} columns, {self.work:g} {self._unit}, {time.perf_counter() - self.t0:.0f} s"
             )
         return np.stack([self.columns[i] for i in active], axis=1)
+
+    @property
+    def _unit(self) -> str:
+        return "simulated s" if isinstance(self.obs, _Series) else "FE solves"
 
     # ---------------------------------------------------------------------------------------------- the fit
     def start_x(self, x: np.ndarray, active: Sequence[int]) -> np.ndarray:

@@ -28,6 +28,18 @@ from softarm_fem.spec import NUM_CHAMBERS, ArmSpec
 
 Kind = Literal["log", "linear"]
 
+FD_STEP = 1e-3
+"""[-] forward-difference step in x of a static parameter: 0.02 % of a modulus or scale, 0.1 g of tip mass, 5e-5 rad,
+10 um. The tips then move by ~5-20 um, far above the static FE's path-dependent round-off (~3e-10 m,
+fidelity_levels.sweep.workers), and the truncation error is ~FD_STEP relative: it changes the steps, not the
+optimum."""
+
+DYNAMIC_FD_STEP = 2e-2
+"""[-] forward-difference step in x of a parameter of the arm in time: 1 % of the damping ratio, 0.4 ms of the time
+constant or dead time. A step response integrated with Newton's tolerance (softarm_fem.beam.stepping) carries
+~10 um of tolerance noise that does not vary smoothly with the parameters, so the step must move the tips by
+~0.1-1 mm; the truncation error (~2 % of a column) only slows the Gauss-Newton steps."""
+
 RELATIVE_SPAN = 0.2
 """[-] plausible relative deviation of a modulus, density or chamber scale from its description (a lab's arm
 differs by 5-20 %)."""
@@ -50,6 +62,8 @@ class Parameter:
     get: Callable[[ArmSpec, ArmSpec], float]
     set: Callable[[ArmSpec, float, ArmSpec], ArmSpec]
     description: str = ""
+    dynamic: bool = False  # acts on the arm in time only (fitted to step responses; the statics do not see it)
+    fd_step: float = FD_STEP  # [-] forward-difference step in x
 
     def to_x(self, value: float, start: float) -> float:
         """The least-squares variable of `value` [unit] about `start` [unit]."""
@@ -93,6 +107,15 @@ def _set_chamber(spec: ArmSpec, value: float, start: ArmSpec, field: str, k: int
     values[k] = float(value)
     changes: dict[str, Any] = {field: tuple(values)}
     return dataclasses.replace(spec, **changes)
+
+
+def _get_actuation(spec: ArmSpec, start: ArmSpec, field: str) -> float:
+    return float(getattr(spec.actuation, field))
+
+
+def _set_actuation(spec: ArmSpec, value: float, start: ArmSpec, field: str) -> ArmSpec:
+    changes: dict[str, Any] = {field: float(value)}
+    return dataclasses.replace(spec, actuation=dataclasses.replace(spec.actuation, **changes))
 
 
 def _get_tip_mass(spec: ArmSpec, start: ArmSpec) -> float:
@@ -200,6 +223,34 @@ def _catalogue() -> dict[str, Parameter]:
                 f"base centre, world {axis}",
             )  # fmt: skip
         )
+    out += [
+        Parameter(
+            "damping_ratio", "-", "log", 0.5, (0.1, 10.0),
+            (1e-4, PLAUSIBLE["damping_ratio"].hi),
+            partial(_get_material, field="damping_ratio"), partial(_set_material, field="damping_ratio"),
+            "damping ratio of the first bending mode (Kelvin-Voigt); a factor ~1.6 is a plausible deviation",
+            dynamic=True, fd_step=DYNAMIC_FD_STEP,
+        ),
+    ]  # fmt: skip
+    for field, plausible, span, deviation, what in (
+        ("time_constant", "time_constant", 0.02, (-0.2, 0.5), "first-order time constant of valve + tube"),
+        ("dead_time", "delay", 0.01, (-0.1, 0.2), "transport delay valve -> chamber"),
+    ):
+        out.append(
+            Parameter(
+                field,
+                "s",
+                "linear",
+                span,
+                deviation,
+                (PLAUSIBLE[plausible].lo, PLAUSIBLE[plausible].hi),
+                partial(_get_actuation, field=field),
+                partial(_set_actuation, field=field),
+                what,
+                dynamic=True,
+                fd_step=DYNAMIC_FD_STEP,
+            )  # fmt: skip
+        )
     return {p.name: p for p in out}
 
 
@@ -227,6 +278,11 @@ DEFAULT_PARAMETERS: tuple[str, ...] = (
 weakly separable from the area scales (the chamber law sees their ratio; only the bending stiffness, a module's
 stretch-weighted mean of its three wall moduli, sees the modulus alone), so on small data sets the identifiability
 analysis reports them; a caller who knows that picks a subset by name."""
+
+
+DEFAULT_DYNAMIC_PARAMETERS: tuple[str, ...] = ("damping_ratio", "time_constant")
+"""What step responses add by default: the damping and the pneumatic lag. The dead time is fitted only when named:
+the tips see a delayed, lagged step, and a short dead time and the time constant trade off against each other."""
 
 
 def valid_names() -> tuple[str, ...]:
@@ -273,7 +329,10 @@ def apply_values(start: ArmSpec, parameters: Sequence[Parameter], values: Sequen
 
 
 __all__ = [
+    "DEFAULT_DYNAMIC_PARAMETERS",
     "DEFAULT_PARAMETERS",
+    "DYNAMIC_FD_STEP",
+    "FD_STEP",
     "GROUPS",
     "PARAMETERS",
     "RELATIVE_SPAN",

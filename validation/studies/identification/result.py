@@ -59,6 +59,28 @@ class PayloadResidual:
 
 
 @dataclass(frozen=True, eq=False)
+class SeriesFit:
+    """The stage of the arm in time: the dynamic parameters fitted to step responses (rows after each series' first)."""
+
+    n_fit: int  # [-] step responses fitted
+    n_heldout: int  # [-] step responses held out
+    fit_rms: float  # [m] RMS residual per coordinate over the fitted responses' rows
+    heldout_rms: float  # [m] the same over the held-out responses, on the identified arm (NaN: none held out)
+    singular_values: np.ndarray  # of the column-scaled Jacobian of the dynamic parameters, relative, descending [-]
+    simulated_s: float  # [s] simulated time on the time-domain FE plant spent by the fit
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "n_fit": self.n_fit,
+            "n_heldout": self.n_heldout,
+            "residual_rms_mm": float(to_mm(self.fit_rms)),
+            "heldout_rms_mm": None if not np.isfinite(self.heldout_rms) else float(to_mm(self.heldout_rms)),
+            "singular_values": [float(v) for v in self.singular_values],
+            "simulated_s": self.simulated_s,
+        }
+
+
+@dataclass(frozen=True, eq=False)
 class IdentificationResult:
     """The outcome of `identify`.
 
@@ -66,8 +88,8 @@ class IdentificationResult:
         spec: the identified arm (unidentifiable parameters at their start values).
         start_spec: the arm the fit started from.
         estimates: every requested parameter, in the order requested.
-        fit_rms: RMS residual per coordinate on the fit split [m].
-        heldout_rms: RMS residual per coordinate on the held-out split [m] (converged samples).
+        fit_rms: RMS residual per coordinate on the static poses of the fit split [m] (NaN: no static parameter).
+        heldout_rms: RMS residual per coordinate on the held-out static poses [m] (converged samples).
         heldout_by_payload: per payload, ascending.
         heldout_residuals: measured - FE tips of the held-out samples, (N_h, 3) [m] (NaN where not converged).
         heldout_payloads: (N_h,) [kg].
@@ -83,7 +105,9 @@ class IdentificationResult:
         jacobians: finite-difference Jacobians computed [-].
         wall_s: wall time [s].
         message: the optimiser's last termination message.
-        converged: whether the last least-squares fit met its tolerances (False: it stopped at `max_nfev`).
+        converged: whether every stage's last least-squares fit met its tolerances (False: it stopped at
+            `max_nfev`).
+        series: the stage of the arm in time, when the data hold step responses and dynamic parameters were fitted.
     """
 
     spec: ArmSpec
@@ -106,6 +130,7 @@ class IdentificationResult:
     wall_s: float
     message: str = ""
     converged: bool = True
+    series: SeriesFit | None = None
 
     @property
     def identifiable(self) -> tuple[str, ...]:
@@ -136,7 +161,26 @@ class IdentificationResult:
             "singular_values": [float(v) for v in self.singular_values],
             "fe_solves": self.fe_solves,
             "wall_s": self.wall_s,
+            "series": None if self.series is None else self.series.to_json(),
         }
+
+
+def summary_line(result: IdentificationResult) -> str:
+    """The residuals and the cost of an identification, in one line."""
+    static = (
+        f"fit RMS {to_mm(result.fit_rms):.3f} mm on {result.n_fit} static poses, held-out RMS "
+        f"{to_mm(result.heldout_rms):.3f} mm on {result.n_heldout}"
+        if np.isfinite(result.fit_rms)
+        else f"statics not fitted, held-out RMS {to_mm(result.heldout_rms):.3f} mm on {result.n_heldout} static poses"
+    )
+    s = result.series
+    series = (
+        ""
+        if s is None
+        else f"; step responses: fit RMS {to_mm(s.fit_rms):.3f} mm on {s.n_fit}, held-out RMS "
+        f"{to_mm(s.heldout_rms):.3f} mm on {s.n_heldout} ({s.simulated_s:.0f} s simulated)"
+    )
+    return f"{static}{series}; {result.fe_solves} static FE solves, {result.wall_s:.0f} s"
 
 
 def payload_residuals(residuals: np.ndarray, payloads: np.ndarray) -> tuple[PayloadResidual, ...]:
@@ -164,4 +208,12 @@ def rms(residuals: np.ndarray) -> float:
     return float(np.sqrt(np.mean(r**2))) if r.size else float("nan")
 
 
-__all__ = ["IdentificationResult", "ParameterEstimate", "PayloadResidual", "payload_residuals", "rms"]
+__all__ = [
+    "IdentificationResult",
+    "ParameterEstimate",
+    "PayloadResidual",
+    "SeriesFit",
+    "payload_residuals",
+    "rms",
+    "summary_line",
+]
