@@ -8,6 +8,9 @@ static FE and on the FE in time: inertia, pneumatic lag, creep, the sensor) -> t
 level's policies on both FE plants, and the gap in time) -> training efficiency (learning curves on reduced,
 checkpoints on FE; the runs in time, checkpoints on the FE in time) -> report.
 
+With `--data` an identification of the arm from a lab's measurements comes first (`validation.pipeline_identify`)
+and every stage runs on the identified arm.
+
 Every stage writes its results under the output folder with a key (arm hash + the stage's settings); a rerun with
 the same key loads them instead of recomputing, so an interrupted pipeline resumes at the first unfinished stage.
 """
@@ -131,6 +134,7 @@ class Pipeline(TimeStages):
     config: PipelineConfig = field(default_factory=PipelineConfig)
     log: Callable[[str], None] = print
     reused: list[str] = field(default_factory=list)
+    identification: dict[str, Any] = field(default_factory=dict)  # `pipeline_identify.identify_stage`'s summary
 
     def __post_init__(self) -> None:
         self.out = Path(self.out)
@@ -368,6 +372,7 @@ class Pipeline(TimeStages):
             ladder=ladder,
             gap_time_mm=gaps,
             efficiency_time=efficiency_time,
+            identification=self.identification,
             efficiency=EfficiencySummary.of(runs, fe_curves),
             verify_passed=bool(verify.passed),
             calibration_holdout_mae_mm=cal.reduced_holdout_mae_mm,

@@ -264,6 +264,7 @@ class PipelineSummary:
     ladder: list[dict[str, Any]] = field(default_factory=list)  # `validation.studies.ladder.LadderRow`s
     gap_time_mm: list[dict[str, Any]] = field(default_factory=list)  # `validation.studies.ladder.GapTimeRow`s
     efficiency_time: dict[str, Any] = field(default_factory=dict)  # RRL vs RL steps to 5 mm on the FE in time
+    identification: dict[str, Any] = field(default_factory=dict)  # the arm identified from --data ({}: none)
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -284,6 +285,7 @@ class PipelineSummary:
             "ladder": self.ladder,
             "gap_time_mm": self.gap_time_mm,
             "efficiency_time": self.efficiency_time,
+            "identification": self.identification,
         }
 
     @staticmethod
@@ -306,6 +308,7 @@ class PipelineSummary:
             ladder=data.get("ladder", []),
             gap_time_mm=data.get("gap_time_mm", []),
             efficiency_time=data.get("efficiency_time", {}),
+            identification=data.get("identification", {}),
         )
 
 

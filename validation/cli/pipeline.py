@@ -1,4 +1,4 @@
-"""`softarm pipeline`: verify -> calibrate -> validate -> train RRL and RL -> evaluate -> report."""
+"""`softarm pipeline`: [identify from --data ->] verify -> calibrate -> validate -> train -> evaluate -> report."""
 
 from __future__ import annotations
 
@@ -17,6 +17,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", metavar="DIR", default=str(OUT_DIR), help=f"output folder (default {OUT_DIR})")
     p.add_argument("--quick", action="store_true", help="a few-minute run: small samples, one seed")
     p.add_argument("--device", default="cpu", help="torch device for training: cpu, cuda or cuda:N (default cpu)")
+    p.add_argument(
+        "--data",
+        default=None,
+        metavar="CSV",
+        help="a measurement file (softarm measure, or the lab's): identify the arm from it first (starting from "
+        "--arm) and run the whole study on the identified arm",
+    )
     add_arm_option(p)
     p.set_defaults(func=run)
 
@@ -29,7 +36,16 @@ def run(args: argparse.Namespace) -> int:
     check_device(args.device)
     config = dataclasses.replace(config, device=args.device)
     out = console()
-    summary = Pipeline(Path(args.out), spec, config, log=out.print).execute()
+    identification: dict = {}
+    if args.data is not None:
+        from validation.pipeline_identify import identify_stage
+
+        Path(args.out).mkdir(parents=True, exist_ok=True)
+        label = args.arm or "the embedded default arm"
+        spec, identification = identify_stage(Path(args.out), spec, args.data, label, log=out.print)
+        out.print(f"identified arm {identification['arm_file']}: {identification['summary']}", soft_wrap=True)
+    pipeline = Pipeline(Path(args.out), spec, config, log=out.print, identification=identification)
+    summary = pipeline.execute()
     out.print(f"report: {Path(args.out) / 'report.md'}   summary: {Path(args.out) / 'summary.json'}")
     ratio = summary.efficiency.steps_ratio_5mm
     out.print(

@@ -9,6 +9,7 @@ up front and tabulated in full in the appendix.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -119,6 +120,7 @@ def write_report(path: Path, summary: PipelineSummary, verify: VerificationRepor
         + ".",
         "",
     ]
+    lines += identification_section(summary.identification)
     lines += _headline(summary, verify, cal)
     lines += ladder_section(summary)
     lines += _ladder_and_table1(summary, cal)
@@ -130,6 +132,31 @@ def write_report(path: Path, summary: PipelineSummary, verify: VerificationRepor
     lines += _verification_summary(verify)
     lines += _verification_appendix(verify)
     return write_atomic(path, "\n".join(lines) + "\n")
+
+
+# --------------------------------------------------------------------------------------------- identification
+def identification_section(ident: dict[str, Any]) -> list[str]:
+    """The arm identified from `--data` (`pipeline_identify.identify_stage`'s summary; nothing for {}): where from,
+    the parameters, the residuals."""
+    if not ident:
+        return []
+    lines = [
+        "## The arm, identified from measurements",
+        "",
+        f"Every stage below runs on `{ident['arm_file']}` (arm `{ident['identified_spec_hash']}`), the FE model "
+        f"fitted to `{ident['data']}` from the start arm `{ident['start_spec_hash']}`: {ident['summary']}."
+        + ("" if ident.get("converged", True) else " **The fit stopped before converging.**"),
+        "",
+        "| parameter | unit | start | identified | std error |",
+        "|---|---|---:|---:|---:|",
+    ]
+    for p in ident["parameters"]:
+        se = "left at start" if p["std_error"] is None else f"{p['std_error']:.3g}"
+        lines.append(f"| {p['name']} | {p['unit']} | {p['start']:.6g} | {p['value']:.6g} | {se} |")
+    lines.append("")
+    for u in ident.get("unidentifiable", []):
+        lines.append(f"- left at its start value: `{u['name']}`: {u['reason']}")
+    return [*lines, ""] if ident.get("unidentifiable") else lines
 
 
 # ------------------------------------------------------------------------------------------------------ in time
