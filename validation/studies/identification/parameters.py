@@ -7,6 +7,10 @@ value = start exp(span x), a "linear" one (a mass that may be zero, an angle, an
 The least squares works in x, so its variables are all O(1), and a standard error in x says how well the data pin a
 parameter relative to how far it plausibly is off (`identifiability.SE_THRESHOLD`).
 
+Three parameters act on the arm in time only (`Parameter.dynamic`: the damping ratio, the actuation time constant
+and dead time); the statics do not see them, so `fit` fits them to step responses in a stage of their own, with a
+larger finite-difference step (`DYNAMIC_FD_STEP`).
+
 The mounting rotation is three small angles (a rotation vector, world frame) composed with the start rotation:
 R = exp([theta]_x) R_start, so the start is theta = 0 whatever the start rotation is.
 """
