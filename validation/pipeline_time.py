@@ -186,7 +186,7 @@ class TimeStages:
     def efficiency_time(self, runs: Mapping[Prior, TrainRun]) -> dict[str, Any]:
         """RRL vs RL env steps to 5 mm on the FE in time: each run's checkpoints, bisected on the FE in time."""
         from training.efficiency import ratio_interval
-        from validation.studies.efficiency_time import time_crossing
+        from validation.studies.efficiency_time import time_crossings
 
         c = self.config
         thresholds = (TARGET_MAE_MM, 10.0)  # 5 mm (the paper's), and 10 mm in case 5 mm is out of both budgets
@@ -198,13 +198,12 @@ class TimeStages:
             return {k: v for k, v in hit.items() if k != "stage_key"}
         self.log("[efficiency in time] checkpoints of the runs in time on the FE in time (bisection to 5 mm) ...")
         found: dict[float, dict[str, Any]] = {t: {} for t in thresholds}
-        for prior, run in runs.items():
-            cache: dict[int, float] = {}  # one run's checkpoints, simulated once for both thresholds
-            for t in thresholds:
-                found[t][policy_name(prior)] = time_crossing(
-                    run.directory, self.spec, t, c.time_fe_targets_per_payload, log=lambda s: self.log(f"  {s}"),
-                    cache=cache,
-                )  # fmt: skip
+        for prior, run in runs.items():  # one run's checkpoints, simulated once for both thresholds
+            crossings = time_crossings(
+                run.directory, self.spec, thresholds, c.time_fe_targets_per_payload, log=lambda s: self.log(f"  {s}")
+            )
+            for t, crossing in zip(thresholds, crossings, strict=True):
+                found[t][policy_name(prior)] = crossing
         document: dict[str, Any] = {}
         for t in thresholds:
             k = f"{t:g}mm"

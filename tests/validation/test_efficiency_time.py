@@ -27,7 +27,13 @@ from training.evaluation import held_out_tasks
 from training.mdp import Tasks
 from training.policy import load_policy
 from training.runner import train
-from validation.studies.efficiency_time import TimeCrossing, bisect_crossing, fe_time_mae, time_crossing
+from validation.studies.efficiency_time import (
+    TimeCrossing,
+    bisect_crossing,
+    fe_time_mae,
+    time_crossing,
+    time_crossings,
+)
 
 SPEC = default_arm()
 PERIOD = 0.1  # [s] the default arm's control period
@@ -184,6 +190,10 @@ def test_time_crossing_bisects_only_the_checkpoints_it_needs(timed_run, tmp_path
     never = time_crossing(timed_run.directory, SPEC, 1e-6, targets_per_payload=1, steps=STEPS)
     assert never.interval is None and [c.iteration for c in never.evaluated] == [2]
     assert never.evaluated[0] == reached.evaluated[1]  # the same tasks, the same episodes
+    both = time_crossings(
+        timed_run.directory, SPEC, (1000.0, 1e-6), targets_per_payload=1, steps=STEPS, log=lines.append
+    )
+    assert both == [reached, never] and len(lines) == 4  # one search per threshold, each checkpoint simulated once
     assert TimeCrossing.from_json(json.loads(json.dumps(reached.to_json()))) == reached
     assert TimeCrossing.from_json(json.loads(json.dumps(never.to_json()))) == never
     # the MAE of a checkpoint is fe_time_mae on the held-out set of the FE arm

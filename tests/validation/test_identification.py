@@ -19,6 +19,7 @@ import pytest
 from scipy.stats import chi2
 
 from fidelity_levels.fem import FEModel
+from fidelity_levels.pcc import PCCModel
 from softarm_fem.errors import SoftarmInputError
 from softarm_fem.spec import default_arm
 from validation.studies.identification import (
@@ -32,6 +33,7 @@ from validation.studies.identification import (
     statistics,
 )
 from validation.studies.measurements import Measurements, simulate_measurements
+from validation.studies.trajectories import trajectory
 
 NOISE = 1e-4  # [m] 0.1 mm per coordinate
 
@@ -286,3 +288,12 @@ def test_the_target_experiment_300_samples():
             truth = PARAMETERS[e.name].get(true, true)
             assert e.std_error is not None and abs(e.value - truth) < 3 * e.std_error, e
     assert abs(result.heldout_rms / noise - 1.0) < 0.10
+    # what the identified arm is for: on the paper's trajectories (the start arm's PCC IK pressures), at 0-300 g,
+    # its FE tips are the true arm's to 0.5 mm
+    targets = np.vstack([trajectory("circle"), trajectory("viviani")])
+    pressures = PCCModel(start).inverse(targets, np.zeros(len(targets))).pressures
+    p = np.tile(pressures, (4, 1))
+    m = np.repeat([0.0, 0.1, 0.2, 0.3], len(targets))
+    gap = np.linalg.norm(FEModel(result.spec).tip_position(p, m) - FEModel(true).tip_position(p, m), axis=1)
+    print(f"identified vs true arm on the trajectories: max {gap.max() * 1e3:.3f} mm, mean {gap.mean() * 1e3:.3f} mm")
+    assert gap.max() < 0.5e-3

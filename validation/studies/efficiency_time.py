@@ -236,30 +236,46 @@ def time_crossing(
     log: Callable[[str], None] | None = None,
     steps: int | None = None,
     seed: int = 0,
-    cache: dict[int, float] | None = None,
 ) -> TimeCrossing:
-    """The env steps at which a run trained in time first reaches `threshold_mm` on the FE arm in time.
+    """The env steps at which a run trained in time first reaches `threshold_mm` on the FE arm in time
+    (`time_crossings` for one threshold)."""
+    return time_crossings(directory, spec, (threshold_mm,), targets_per_payload, fe_settings, log, steps, seed)[0]
+
+
+def time_crossings(
+    directory: str | Path,
+    spec: Any,
+    thresholds_mm: Sequence[float] = (DEFAULT_THRESHOLD_MM,),
+    targets_per_payload: int = 2,
+    fe_settings: FESettings | None = None,
+    log: Callable[[str], None] | None = None,
+    steps: int | None = None,
+    seed: int = 0,
+) -> list[TimeCrossing]:
+    """The env steps at which a run trained in time first reaches each of `thresholds_mm` on the FE arm in time.
 
     Bisection (`bisect_crossing`) over the run's saved checkpoints ``model_{it}.pt`` (it >= 0, sorted by iteration;
     ``model_final.pt`` and ``model_latest.pt`` are not iterations), each scored by `fe_time_mae` on the same
-    held-out tasks (drawn once). This assumes the FE MAE crosses the threshold once: on a non-monotone curve the
-    interval is *a* crossing between two adjacent checkpoints, not necessarily the first.
+    held-out tasks (drawn once for every threshold); a checkpoint one threshold's search simulated is not simulated
+    again for the next. This assumes the FE MAE crosses a threshold once: on a non-monotone curve the interval is
+    *a* crossing between two adjacent checkpoints, not necessarily the first.
 
     Args:
         directory: The policy directory of a finished run trained in time (`training.runner.train`).
         spec: The arm it was trained for.
-        threshold_mm: The precision [mm] (reached: MAE at or below it).
+        thresholds_mm: The precisions [mm] (reached: MAE at or below it).
         targets_per_payload: Held-out targets at each of the config's ``eval_payloads`` [-].
         fe_settings: FE settings of the held-out targets' static solves and of the arms in time.
         log: Called with one line per checkpoint simulated.
         steps: Control steps per episode; default the policy's episode length.
         seed: Sensor noise seed (see `fe_time_mae`).
-        cache: env steps -> MAE [mm] of checkpoints already simulated with these settings (searches for several
-            thresholds of one run share it, so no checkpoint is simulated twice); updated in place.
+
+    Returns:
+        one `TimeCrossing` per threshold, in the order given.
 
     Raises:
         SoftarmInputError: not a policy directory of this arm, a policy trained statically, no saved checkpoint,
-            a threshold that is not a finite number > 0 mm or fewer than one target per payload.
+            no threshold or one that is not a finite number > 0 mm, or fewer than one target per payload.
         SolverNotConvergedError: an FE solve failed.
     """
     from fidelity_levels.fem import TaskwiseFE
@@ -268,10 +284,13 @@ def time_crossing(
     from training.mdp import Tasks
     from training.policy import load_policy
 
-    if isinstance(threshold_mm, bool) or not (
-        isinstance(threshold_mm, int | float) and math.isfinite(threshold_mm) and threshold_mm > 0
-    ):
-        raise SoftarmInputError(f"threshold {threshold_mm!r} mm must be a finite number > 0 mm")
+    if not len(thresholds_mm):
+        raise SoftarmInputError("no threshold given; give at least one precision [mm]")
+    for threshold_mm in thresholds_mm:
+        if isinstance(threshold_mm, bool) or not (
+            isinstance(threshold_mm, int | float) and math.isfinite(threshold_mm) and threshold_mm > 0
+        ):
+            raise SoftarmInputError(f"threshold {threshold_mm!r} mm must be a finite number > 0 mm")
     if isinstance(targets_per_payload, bool) or not isinstance(targets_per_payload, int) or targets_per_payload < 1:
         raise SoftarmInputError(f"targets_per_payload {targets_per_payload!r} must be an integer >= 1")
     directory = Path(directory)
@@ -284,8 +303,7 @@ def time_crossing(
     held_out = held_out_tasks(policy.mdp(TaskwiseFE(spec, fe_settings), spec, control_period=period), cfg)
     tasks = Tasks(held_out.targets, held_out.payloads, held_out.start_pressures)  # fixed targets
     by_steps = {checkpoint_env_steps(it, policy.config.steps_per_iteration): (it, path) for it, path in saved}
-
-    known = {} if cache is None else cache
+    known: dict[int, float] = {}
 
     def mae_of(env_steps: int) -> float:
         if env_steps in known:
@@ -298,9 +316,12 @@ def time_crossing(
         known[env_steps] = mae
         return mae
 
-    interval, maes = bisect_crossing(sorted(by_steps), mae_of, float(threshold_mm))
-    evaluated = [CheckpointTimeMAE(by_steps[s][0], s, maes[s]) for s in sorted(maes)]
-    return TimeCrossing(float(threshold_mm), interval, evaluated, len(tasks))
+    out = []
+    for threshold_mm in thresholds_mm:
+        interval, maes = bisect_crossing(sorted(by_steps), mae_of, float(threshold_mm))
+        evaluated = [CheckpointTimeMAE(by_steps[s][0], s, maes[s]) for s in sorted(maes)]
+        out.append(TimeCrossing(float(threshold_mm), interval, evaluated, len(tasks)))
+    return out
 
 
 __all__ = [
@@ -310,5 +331,6 @@ __all__ = [
     "bisect_crossing",
     "fe_time_mae",
     "time_crossing",
+    "time_crossings",
     "trained_period",
 ]
