@@ -319,7 +319,7 @@ class ArmFEModel:
     # -------------------------------------------------------------------------------------------- dynamics
     def damping_time(self) -> float:
         """Kelvin-Voigt time constant tau [s] that gives the straight, unloaded, gravity-free arm's first bending mode
-        the spec's damping ratio zeta.
+        the spec's damping ratio zeta (with its tip mass, without a payload).
 
         The dampers act on the bending and torsion rates only, so tau = 2 zeta / omega_1 leaves the shear share of
         mode 1's strain energy undamped (measured: zeta_1 = 0.0472 for 0.05). The modal damping is linear in tau, so
@@ -331,12 +331,19 @@ class ArmFEModel:
             return 0.0
         zero = np.zeros(2 * CHAMBERS_PER_SEGMENT)
         pos, rot, _ = self._reference(zero)
-        chain = BeamChain(pos, rot, self._sections(zero), formulation="ge_beam", settings=self.settings.static_solver())
-        tau0 = 2.0 * zeta / (2.0 * math.pi * float(chain.eigenfrequencies(1)[0]))
-        damped = BeamChain(
-            pos, rot, self._sections(zero, tau0), formulation="ge_beam", settings=self.settings.static_solver()
-        )
-        zeta0 = float(damped.damped_modes(1)[1][0])
+        # the arm as built: its tip mass (the end-effector mount, part of every dynamic run) is on, the payload off
+        tip_mass = self.spec.tip_mass if self.settings.payload else 0.0
+
+        def chain(tau: float) -> BeamChain:
+            c = BeamChain(
+                pos, rot, self._sections(zero, tau), formulation="ge_beam", settings=self.settings.static_solver()
+            )
+            if tip_mass > 0:
+                c.add_point_mass(-1, tip_mass)
+            return c
+
+        tau0 = 2.0 * zeta / (2.0 * math.pi * float(chain(0.0).eigenfrequencies(1)[0]))
+        zeta0 = float(chain(tau0).damped_modes(1)[1][0])
         return tau0 * zeta / zeta0
 
     def step_response(

@@ -101,6 +101,13 @@ def test_damping_ratio_of_the_first_mode_is_the_spec_s(damping):
     assert damping.passed
 
 
+def test_the_damping_ratio_holds_for_an_arm_with_a_tip_mass():
+    """The Kelvin-Voigt time constant is calibrated on the arm as built, its tip mass on: 30 g of end-effector mount
+    lowers the first mode by ~3 %, which a calibration without it turned into a 5-6 % low damping ratio."""
+    (case, _) = dynamics.damping_cases(replace(default_arm(), tip_mass=0.03))
+    assert case.passed, case
+
+
 def test_damping_case_fails_a_doubled_time_constant_and_measures_it(damping):
     """zeta_1 = tau omega_1 / 2 (x the bending share) is linear in tau: twice tau must read twice the ratio."""
     wrong = _by_name(dynamics.damping_cases(SPEC, tau_scale=2.0))["dynamics_damping_mode1"]
