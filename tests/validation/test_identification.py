@@ -20,6 +20,7 @@ from scipy.stats import chi2
 
 from fidelity_levels.fem import FEModel
 from fidelity_levels.pcc import PCCModel
+from fidelity_levels.time_fe import replay
 from softarm_fem.errors import SoftarmInputError
 from softarm_fem.spec import default_arm
 from validation.studies.identification import (
@@ -238,29 +239,48 @@ def test_a_step_response_at_two_payloads_is_refused():
 
 @pytest.mark.slow
 def test_damping_and_pneumatic_lag_are_identified_from_step_responses():
-    """Damping ratio 0.05 -> 0.065 and time constant 50 -> 60 ms: four 1 s step responses at 25 Hz, 0.3 mm noise,
-    one held out. The statics are exact (the true arm's), so the series see only the two dynamic parameters: each
-    within 3 standard errors, and the held-out response's residual is the noise (chi interval over its rows)."""
+    """Tip mass 0 -> 40 g, damping ratio 0.05 -> 0.065 and time constant 50 -> 60 ms: 12 static tips at 0 and 200 g
+    and four 1 s step responses at 25 Hz, 0.3 mm noise, a quarter of each held out. The statics come first (tip
+    mass), then the two dynamic parameters on the series, whose standard errors also carry the tip mass's: each
+    within 3 of them of the truth, and the held-out response's residual is the noise (chi interval over its rows)."""
     start = default_arm()
     true = dataclasses.replace(
         start,
+        tip_mass=0.04,
         material=dataclasses.replace(start.material, damping_ratio=0.065),
         actuation=dataclasses.replace(start.actuation, time_constant=0.06),
     )
     noise = 3e-4
-    data = simulate_measurements(true, 2, noise, seed=3, payloads=(0.0, 0.2), workers=1, steps=4, duration=1.0, rate=25)
-    result = identify(start, data, ["damping_ratio", "time_constant"], holdout_fraction=0.25, noise=noise, workers=1)
+    data = simulate_measurements(
+        true, 12, noise, seed=3, payloads=(0.0, 0.2), workers=1, steps=4, duration=1.0, rate=25
+    )
+    params = ["tip_mass", "damping_ratio", "time_constant"]
+    result = identify(start, data, params, holdout_fraction=0.25, noise=noise, workers=1)
     s = result.series
     assert s is not None and (s.n_fit, s.n_heldout) == (3, 1)
     print(f"simulated {s.simulated_s:.0f} s, Jacobians {result.jacobians}, {result.wall_s:.1f} s")
-    assert result.identifiable == ("damping_ratio", "time_constant")
-    for name, truth in (("damping_ratio", 0.065), ("time_constant", 0.06)):
+    assert result.identifiable == tuple(params)
+    for name, truth in (("tip_mass", 0.04), ("damping_ratio", 0.065), ("time_constant", 0.06)):
         e = result.estimate(name)
+        print(e, s.conditional_std_errors.get(name))
         assert e.std_error is not None and abs(e.value - truth) < 3 * e.std_error, (name, e)
+    for name in ("damping_ratio", "time_constant"):  # the statics' uncertainty adds to the conditional one
+        assert result.estimate(name).std_error >= s.conditional_std_errors[name] > 0.0
     assert result.spec.material.damping_ratio == result.estimate("damping_ratio").value
     assert result.spec.actuation.time_constant == result.estimate("time_constant").value
-    lo, hi = _chi_bounds(3 * 25)  # the held-out response's rows after its first: 25 samples
-    assert lo * noise < s.heldout_rms < hi * noise
+    assert result.spec.tip_mass == result.estimate("tip_mass").value
+    # the identified arm predicts every response (fitted or held out) to better than the sensor's noise: its replay
+    # against the true arm's, and the held-out residual is then the noise plus that (the start arm misses by mm)
+    gaps, start_gaps = [], []
+    for rows in data.series_rows():
+        args = (data.pressures[rows], data.times[rows], float(data.payloads[rows[0]]))
+        truth = replay(true, *args)
+        gaps.append(np.sqrt(np.mean((replay(result.spec, *args) - truth) ** 2)))
+        start_gaps.append(np.sqrt(np.mean((replay(start, *args) - truth) ** 2)))
+    print(f"replay vs the true arm: identified {np.max(gaps) * 1e3:.3f} mm, start {np.min(start_gaps) * 1e3:.2f} mm")
+    assert max(gaps) < noise < min(start_gaps) / 3
+    _, hi = _chi_bounds(3 * 25)  # the held-out response's rows after its first: 25 samples
+    assert s.heldout_rms < math.hypot(hi * noise, max(gaps))
     assert result.to_json()["series"]["n_heldout"] == 1
 
 

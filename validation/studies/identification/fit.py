@@ -29,6 +29,7 @@ with the same fraction and seed.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections import OrderedDict
@@ -189,8 +190,12 @@ def identify(
         series_fit = None
         if dynamic_params:
             say(f"identifying {len(dynamic_params)} parameters of the arm in time on {len(fit_series)} step responses")
-            ev = _Evaluator(spec, dynamic_params, _Series(data, fit_series, settings), pool, noise, say)
+            fit_obs = _Series(data, fit_series, settings)
+            ev = _Evaluator(spec, dynamic_params, fit_obs, pool, noise, say)
             stage = _fit_stage(ev, cfg)
+            conditional: dict[str, float] = {}
+            if stages and stages[0].final is not None and stage.final is not None:
+                stage, conditional = _with_static_uncertainty(stages[0], stage, fit_obs, pool, noise, say)
             spec = stage.spec
             stages.append(stage)
             held_obs = _Series(data, held_series, settings)
@@ -202,6 +207,7 @@ def identify(
                 heldout_rms=rms(held_res[np.isfinite(held_res).all(axis=1)]),
                 singular_values=stage.overall.singular_values,
                 simulated_s=ev.work,
+                conditional_std_errors=conditional,
             )
         held_obs_static = _Poses(data, held_poses, settings)
         held_tips = held_obs_static.collect(held_obs_static.submit(pool, spec))
@@ -262,6 +268,39 @@ class _Stage:
     message: str
     converged: bool
     dynamic: bool
+    identified: tuple[Parameter, ...]  # the parameters of `final`, in its order
+    jacobian: np.ndarray | None  # d residual / dx of `identified` at the optimum, (m, k) [m per unit of x]
+
+
+def _with_static_uncertainty(
+    static: _Stage, dynamic: _Stage, series: _Series, pool: cf.Executor, noise: float, say: Callable[[str], Any]
+) -> tuple[_Stage, dict[str, float]]:
+    """The dynamic stage with standard errors that include the identified statics' uncertainty, and the conditional
+    ones it had (name -> [unit]).
+
+    The dynamic optimum x_d* moves with the statics x_s as dx_d*/dx_s = -(J_dd^T J_dd)^-1 J_dd^T J_ds (the
+    linearised least squares of the series, J_ds = d series residual / dx_s at the identified arm), so to first
+    order cov(x_d) = cov(x_d | x_s) + S cov(x_s) S^T with S = dx_d*/dx_s. J_ds costs one replay of the fitted
+    series per identified static parameter.
+    """
+    assert static.final is not None and dynamic.final is not None and dynamic.jacobian is not None
+    say(f"  propagating the uncertainty of {len(static.identified)} identified static parameters into the dynamics")
+    ev = _Evaluator(dynamic.spec, static.identified, series, pool, noise, say)
+    j_ds = ev.jacobian(np.zeros(len(static.identified)), range(len(static.identified)))
+    sensitivity = -np.linalg.lstsq(dynamic.jacobian, j_ds, rcond=None)[0]  # (k_d, k_s)
+    cov_s = static.final.correlation * np.outer(static.final.std_x, static.final.std_x)
+    cov_d = dynamic.final.correlation * np.outer(dynamic.final.std_x, dynamic.final.std_x)
+    std_x = np.sqrt(np.diag(cov_d + sensitivity @ cov_s @ sensitivity.T))
+    total = {p.name: float(v) for p, v in zip(dynamic.identified, std_x, strict=True)}
+    conditional: dict[str, float] = {}
+    estimates = []
+    for e in dynamic.estimates:
+        if e.name in total and e.std_error is not None:
+            p = next(q for q in dynamic.identified if q.name == e.name)
+            conditional[e.name] = e.std_error
+            e = dataclasses.replace(e, std_error=p.std_error(e.value, total[e.name]))
+        estimates.append(e)
+    return dataclasses.replace(dynamic, estimates=tuple(estimates), work=dynamic.work + ev.work), conditional
 
 
 def _fit_stage(ev: _Evaluator, cfg: _StageConfig) -> _Stage:
@@ -321,6 +360,8 @@ def _fit_stage(ev: _Evaluator, cfg: _StageConfig) -> _Stage:
         message=message,
         converged=converged,
         dynamic=isinstance(ev.obs, _Series),
+        identified=tuple(params[i] for i in active) if final is not None else (),
+        jacobian=ev.jacobian(x, active) if final is not None else None,
     )
 
 

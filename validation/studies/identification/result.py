@@ -3,7 +3,7 @@ its start value, the residuals on the fit and the held-out split, and the identi
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -68,9 +68,13 @@ class SeriesFit:
     heldout_rms: float  # [m] the same over the held-out responses, on the identified arm (NaN: none held out)
     singular_values: np.ndarray  # of the column-scaled Jacobian of the dynamic parameters, relative, descending [-]
     simulated_s: float  # [s] simulated time on the time-domain FE plant spent by the fit
+    conditional_std_errors: dict[str, float] = field(default_factory=dict)
+    """[unit] the dynamic parameters' standard errors with the statics held at their identified values; the
+    estimates' `std_error` also counts the statics' uncertainty (empty: no statics were identified alongside)."""
 
     def to_json(self) -> dict[str, Any]:
         return {
+            "conditional_std_errors": self.conditional_std_errors,
             "n_fit": self.n_fit,
             "n_heldout": self.n_heldout,
             "residual_rms_mm": float(to_mm(self.fit_rms)),
