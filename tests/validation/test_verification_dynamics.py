@@ -101,10 +101,18 @@ def test_damping_ratio_of_the_first_mode_is_the_spec_s(damping):
     assert damping.passed
 
 
-def test_the_damping_ratio_holds_for_an_arm_with_a_tip_mass():
-    """The Kelvin-Voigt time constant is calibrated on the arm as built, its tip mass on: 30 g of end-effector mount
-    lowers the first mode by ~3 %, which a calibration without it turned into a 5-6 % low damping ratio."""
-    (case, _) = dynamics.damping_cases(replace(default_arm(), tip_mass=0.03))
+def test_the_damping_ratio_holds_for_an_arm_with_a_tip_mass_on_a_tilted_mount():
+    """The Kelvin-Voigt time constant is calibrated on the arm as built, its tip mass on: 30 g of end-effector
+    mount lowers the first mode by ~3 %, which a calibration without it turned into a 5-6 % low damping ratio.
+    The mount tilted by 2 mrad about y, in the plane of the decay (as an identified arm's may be): the decay is
+    measured about the unloaded straight arm, which the gravity-free dynamics settle to (the statics' tip weight
+    would shift the centre sideways and bias it 0.2 %)."""
+    from scipy.spatial.transform import Rotation
+
+    arm = default_arm()
+    tilt = Rotation.from_rotvec([0.0, 2e-3, 0.0]).as_matrix() @ np.asarray(arm.mounting.rotation)
+    mounting = replace(arm.mounting, base_rotation=tuple(tuple(float(v) for v in row) for row in tilt))
+    (case, _) = dynamics.damping_cases(replace(arm, tip_mass=0.03, mounting=mounting))
     assert case.passed, case
 
 

@@ -335,7 +335,10 @@ def damping_cases(spec: ArmSpec, tau_scale: float = 1.0) -> list[CaseResult]:
     h = dyn.step_size
     times = h * np.arange(1, int(round(DAMPING_DURATION / h)) + 1)
     tips = np.vstack([tip0, dyn.advance(np.zeros((len(times), NUM_CHAMBERS)), times)])
-    straight_tip = ArmFEModel(spec, settings).solve(np.zeros(NUM_CHAMBERS), 0.0).tip
+    # the equilibrium the free decay settles to: the straight reference. Gravity off, the dynamics carry no load at
+    # all (the tip mass is inertia only), while the statics would still hang the tip mass's weight at the tip, which
+    # on a tilted mount moves the centre sideways (7 um per mrad for 28 g) and biases the decrement
+    straight_tip = ArmFEModel(spec, FESettings(gravity=False, payload=False)).solve(np.zeros(NUM_CHAMBERS), 0.0).tip
     x = (tips - straight_tip) @ np.asarray(spec.mounting.rotation, dtype=float)[:, 0]
     t_peak, peak = turning_points(np.concatenate([[0.0], times]), x)
     keep = t_peak > DAMPING_SETTLE
