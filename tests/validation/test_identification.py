@@ -23,6 +23,7 @@ from fidelity_levels.pcc import PCCModel
 from fidelity_levels.time_fe import replay
 from softarm_fem.errors import SoftarmInputError
 from softarm_fem.spec import default_arm
+from validation.studies.experiment import simulate_measurements
 from validation.studies.identification import (
     DEFAULT_PARAMETERS,
     PARAMETERS,
@@ -33,7 +34,7 @@ from validation.studies.identification import (
     select,
     statistics,
 )
-from validation.studies.measurements import Measurements, simulate_measurements
+from validation.studies.measurements import Measurements
 from validation.studies.trajectories import trajectory
 
 NOISE = 1e-4  # [m] 0.1 mm per coordinate

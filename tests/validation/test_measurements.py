@@ -13,13 +13,8 @@ from scipy.stats import qmc
 from fidelity_levels.fem import FEModel
 from softarm_fem import default_arm
 from softarm_fem.errors import SoftarmInputError
-from validation.studies.measurements import (
-    FE_CHUNK,
-    Measurements,
-    read_measurements,
-    simulate_measurements,
-    write_measurements,
-)
+from validation.studies.experiment import FE_CHUNK, simulate_measurements
+from validation.studies.measurements import Measurements, read_measurements, write_measurements
 from validation.studies.trajectories import load_targets
 
 HEADER = "p1_1_kPa,p1_2_kPa,p1_3_kPa,p2_1_kPa,p2_2_kPa,p2_3_kPa,payload_g,x_mm,y_mm,z_mm"

@@ -12,7 +12,8 @@ from softarm_fem.spec import default_arm, load_arm
 from validation.cli import main
 from validation.pipeline_identify import IDENTIFY_SUBDIR, identify_stage
 from validation.reporting.report import identification_section
-from validation.studies.measurements import simulate_measurements, write_measurements
+from validation.studies.experiment import simulate_measurements
+from validation.studies.measurements import write_measurements
 
 NOISE = 1e-4  # [m]
 

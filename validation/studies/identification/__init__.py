@@ -21,8 +21,9 @@ Step responses (a sample_id series of two or more rows) add what the statics can
 actuation time constant (and, when named, the dead time), fitted in a second stage on the time-domain FE plant.
 
 Modules: `parameters` (what can be fitted, and the least-squares variables), `identifiability` (standard errors,
-correlations, singular values; which parameters are unidentifiable), `fit` (`identify`), `result`
-(`IdentificationResult`), `figure` (the held-out residual plot).
+correlations, singular values; which parameters are unidentifiable), `fit` (`identify`: the stages), `evaluator`
+(the FE side: observations, residual, finite-difference Jacobian), `result` (`IdentificationResult`), `output` (the
+files of an identification), `figure` (the held-out residual plot).
 """
 
 from .figure import plot_residuals
