@@ -144,6 +144,16 @@ class TimeObservation:
         zeros = torch.zeros(tip.shape[0], dtype=tip.dtype, device=tip.device)
         return cls(tip.new_zeros((tip.shape[0], ACTION_DIM)), torch.zeros_like(tip), zeros)
 
+    @classmethod
+    def after(
+        cls, applied: torch.Tensor, tip: torch.Tensor, previous_tip: torch.Tensor, steps: int, episode_length: int
+    ) -> TimeObservation:
+        """After `steps` control steps: the action applied last, the measured tip's motion over the last period
+        (`tip` - `previous_tip`) and the fraction of the episode gone, at most 1 (an evaluation may run longer than
+        the training episode)."""
+        elapsed = torch.full((tip.shape[0],), min(steps / episode_length, 1.0), dtype=tip.dtype, device=tip.device)
+        return cls(applied, tip - previous_tip, elapsed)
+
 
 class ReachMDP:
     """Constants and pure functions of the reaching MDP for one arm and one `EnvConfig`.

@@ -112,8 +112,7 @@ class TimeEpisodes:
         self.steps += 1
         self.targets = mdp.targets_at(self.tasks, self.steps / self.cfg.episode_length, self.true_payloads)
         rewards, terms = mdp.reward(tip, self.targets, self.error, applied)
-        elapsed = torch.full_like(self.error, self.steps / self.cfg.episode_length)
-        self.timing = TimeObservation(applied, measured - self.measured, elapsed)
+        self.timing = TimeObservation.after(applied, measured, self.measured, self.steps, self.cfg.episode_length)
         self.pressures, self.measured, self.tip = pressures, measured, tip
         self.error = torch.linalg.vector_norm(self.targets - tip, dim=-1)
         return rewards, terms, action_clipped, pressure_clipped

@@ -211,10 +211,7 @@ def fe_time_mae(
             pressures, applied, *_ = mdp.apply_action(pressures, actions)
             measured_np, true_np = batch.step(pressures.double().cpu().numpy())
             now = torch.as_tensor(measured_np, dtype=mdp.dtype, device=mdp.device)
-            # the time in the episode saturates at the training episode's end (as the evaluation in time does)
-            fraction = min((k + 1) / env.episode_length, 1.0)
-            elapsed = torch.full((n,), fraction, dtype=mdp.dtype, device=mdp.device)
-            timing = TimeObservation(applied, now - measured, elapsed)
+            timing = TimeObservation.after(applied, now, measured, k + 1, env.episode_length)
             measured = now
     # the error in float64 from the FE's own tips (the targets as the MDP holds them)
     errors = np.linalg.norm(targets.double().cpu().numpy() - true_np, axis=-1)  # [m]

@@ -166,8 +166,7 @@ def _track(
         else:
             tip = plant(p, payloads).to(mdp.dtype)
             new_measured = tip
-        elapsed = torch.full((b,), min((k + 1) / mdp.cfg.episode_length, 1.0), dtype=mdp.dtype)
-        timing = TimeObservation(applied, new_measured - measured, elapsed)
+        timing = TimeObservation.after(applied, new_measured, measured, k + 1, mdp.cfg.episode_length)
         measured = new_measured
         errors.append(torch.linalg.vector_norm(tip - targets[k + 1], dim=-1))
     return torch.stack(errors)

@@ -163,8 +163,7 @@ def _policy_controller(policy: Any, mdp: ReachMDP) -> TimeController:
         if timing is None or last is None:
             timing = TimeObservation.start(tip)
         else:
-            elapsed = torch.full((1,), min(steps / mdp.cfg.episode_length, 1.0), dtype=mdp.dtype)
-            timing = TimeObservation(timing.previous_action, tip - last, elapsed)
+            timing = TimeObservation.after(timing.previous_action, tip, last, steps, mdp.cfg.episode_length)
         new, applied, *_ = mdp.apply_action(p, policy(mdp.observe(tip, tgt, m, p, timing)))
         timing = TimeObservation(applied, timing.displacement, timing.elapsed)
         last, steps = tip, steps + 1
