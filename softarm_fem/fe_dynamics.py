@@ -16,6 +16,7 @@ import math
 import numpy as np
 
 from .beam import BeamChain, SolverNotConvergedError
+from .beam.rotations import arc_lengths
 from .beam.stepping import TimeStepper
 from .fe_model import ArmFEModel
 from .fe_settings import FESettings
@@ -115,10 +116,12 @@ class ArmDynamics:
             raise ValueError(f"need one pressure set per time: pressures {p.shape}, times {t.shape}")
         m, stepper = self.model, self._stepper
         pos, rot, stretch = m.references(p)
+        lengths = arc_lengths(pos, rot)  # every interval's at once: the per-step Python work is what a step costs
+        coords = self._chain.reference_coordinates(pos, rot)
         tips = np.empty((t.shape[0], 3))
         for k in range(t.shape[0]):
             if self._pressures is None or not np.array_equal(p[k], self._pressures):
-                stepper.set_reference(pos[k], rot[k])
+                stepper.set_reference(pos[k], rot[k], lengths[k], coords[k])
                 self._pressures = p[k]
                 if np.max(np.abs(stretch[k] / self._section_stretch - 1.0)) > SECTION_STRETCH_TOLERANCE:
                     self._chain.set_sections(m._sections(p[k], self.tau, stretch=stretch[k]))

@@ -77,7 +77,7 @@ class BeamChain:
         self._ref_pos = positions.copy()
         self._ref_rot = rotations.copy()
         self._lengths = arc_lengths(positions, rotations) if lengths is None else np.asarray(lengths, dtype=float)
-        self._ref_coords = self._reference_coordinates(positions, rotations)
+        self._ref_coords = self.reference_coordinates(positions, rotations)
         self._clamp_rotation = q
 
         self._sc = exu.SystemContainer()
@@ -103,12 +103,14 @@ class BeamChain:
             raise ValueError(f"need one section per element ({self.n_elements}), got {len(sections)}")
         return sections
 
-    def _reference_coordinates(self, pos: np.ndarray, rot: np.ndarray) -> np.ndarray:
-        """Node reference coordinates, shape (N+1, 7) (GE: position, Euler parameters) or (N+1, 6) (ANCF)."""
+    def reference_coordinates(self, pos: np.ndarray, rot: np.ndarray) -> np.ndarray:
+        """Node reference coordinates of nodes (..., N+1, 3) [m] and frames (..., N+1, 3, 3): shape (..., N+1, 7) (GE:
+        position, Euler parameters) or (..., N+1, 6) (ANCF); leading axes are a batch of references."""
         if self.formulation == "ge_beam":
-            return np.concatenate([pos, euler_parameters_batch(rot)], axis=1)
+            ep = euler_parameters_batch(rot.reshape(-1, 3, 3)).reshape(*rot.shape[:-2], 4)
+            return np.concatenate([pos, ep], axis=-1)
         # ANCF: unit slope along the tangent, consistent with element lengths equal to the arc length
-        return np.concatenate([pos, rot[:, :, 0]], axis=1)
+        return np.concatenate([pos, rot[..., 0]], axis=-1)
 
     def _build(self) -> None:
         mbs, form = self.mbs, self.formulation
@@ -287,6 +289,7 @@ class BeamChain:
         lengths: np.ndarray | None = None,
         keep_configuration: bool = False,
         states: tuple[exu.ConfigurationType, ...] = (exu.ConfigurationType.Current, exu.ConfigurationType.Initial),
+        coordinates: np.ndarray | None = None,
     ) -> None:
         """Move the stress-free reference curve in place (no rebuild, no re-assembly).
 
@@ -300,19 +303,28 @@ class BeamChain:
                 configuration stays where it is (the rod then moves towards its new stress-free shape).
             states: with `keep_configuration`, the Exudyn states whose coordinates are adjusted (a running time
                 integration also needs its start-of-step state, `stepping.TimeStepper`).
+            coordinates: `reference_coordinates(positions, rotations)`, if the caller computed it already (for a
+                batch of references at once).
         """
         positions = np.asarray(positions, dtype=float)
         rotations = np.asarray(rotations, dtype=float)
         if positions.shape != self._ref_pos.shape or rotations.shape != self._ref_rot.shape:
             raise ValueError(f"new reference must have shapes {self._ref_pos.shape} and {self._ref_rot.shape}")
-        if not np.allclose(positions[0], self._ref_pos[0], atol=1e-12) or not np.allclose(
-            rotations[0], self._ref_rot[0], atol=1e-10
+        # np.allclose's test (|a - b| <= atol + 1e-5 |b|), written out: this runs at every integrator step
+        p0, r0 = self._ref_pos[0], self._ref_rot[0]
+        if not (
+            (np.abs(positions[0] - p0) <= 1e-12 + 1e-5 * np.abs(p0)).all()
+            and (np.abs(rotations[0] - r0) <= 1e-10 + 1e-5 * np.abs(r0)).all()
         ):
             raise ValueError("the clamped node 0 must keep its reference pose")
         self._assemble()
         old = self._ref_coords
         lengths = arc_lengths(positions, rotations) if lengths is None else np.asarray(lengths, dtype=float)
-        new = self._reference_coordinates(positions, rotations)
+        new = (
+            self.reference_coordinates(positions, rotations)
+            if coordinates is None
+            else np.array(coordinates, dtype=float)  # a copy: the quaternion flip below writes into it
+        )
         if self.formulation == "ge_beam":
             # keep the quaternion sign continuous, otherwise ref + displacement jumps to the antipode
             flip = np.einsum("ij,ij->i", old[:, 3:], new[:, 3:]) < 0

@@ -77,15 +77,15 @@ def arc_lengths(positions: np.ndarray, rotations: np.ndarray) -> np.ndarray:
     """Element lengths of a reference curve, exact for circular arcs between consecutive nodes.
 
     Args:
-        positions: node positions, shape (N+1, 3) [m].
-        rotations: node frames with the tangent as local x, shape (N+1, 3, 3).
+        positions: node positions, shape (..., N+1, 3) [m] (leading axes: a batch of curves).
+        rotations: node frames with the tangent as local x, shape (..., N+1, 3, 3).
 
     Returns:
-        Arc lengths, shape (N,) [m]: chord * (theta/2) / sin(theta/2), theta the angle between the tangents.
+        Arc lengths, shape (..., N) [m]: chord * (theta/2) / sin(theta/2), theta the angle between the tangents.
     """
-    chord = np.linalg.norm(np.diff(positions, axis=0), axis=1)
-    t = rotations[:, :, 0]
-    cos_t = np.clip(np.einsum("ij,ij->i", t[:-1], t[1:]), -1.0, 1.0)
+    chord = np.linalg.norm(np.diff(positions, axis=-2), axis=-1)
+    t = rotations[..., 0]
+    cos_t = np.clip(np.einsum("...ij,...ij->...i", t[..., :-1, :], t[..., 1:, :]), -1.0, 1.0)
     half = 0.5 * np.arccos(cos_t)
     factor = np.where(half > 1e-8, half / np.where(half > 1e-8, np.sin(half), 1.0), 1.0 + half**2 / 6.0)
     return chord * factor

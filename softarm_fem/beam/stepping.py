@@ -84,10 +84,19 @@ class TimeStepper:
         """Simulated time since the start [s]."""
         return self._time
 
-    def set_reference(self, positions: np.ndarray, rotations: np.ndarray) -> None:
-        """Move the stress-free reference (node positions (N+1, 3) [m], frames (N+1, 3, 3)) and keep the physical
-        configuration and velocities: the rod then moves towards its new stress-free shape."""
-        self.chain.set_reference(positions, rotations, keep_configuration=True, states=_STATES)
+    def set_reference(
+        self,
+        positions: np.ndarray,
+        rotations: np.ndarray,
+        lengths: np.ndarray | None = None,
+        coordinates: np.ndarray | None = None,
+    ) -> None:
+        """Move the stress-free reference (node positions (N+1, 3) [m], frames (N+1, 3, 3); the element lengths and
+        node coordinates if already computed, `BeamChain.set_reference`) and keep the physical configuration and
+        velocities: the rod then moves towards its new stress-free shape."""
+        self.chain.set_reference(
+            positions, rotations, lengths, keep_configuration=True, states=_STATES, coordinates=coordinates
+        )
 
     def advance(self, duration: float) -> None:
         """Integrate `duration` [s] further (a whole number of steps; the last one shortened to land on the end).

@@ -155,3 +155,21 @@ def test_a_step_of_its_own_duration_refuses_a_bad_one():
     plant.reset(np.zeros(6), 0.0)
     with pytest.raises(SoftarmInputError, match="step duration -0.1 s must be a finite number > 0 s"):
         plant.step(np.zeros(6), -0.1)
+
+
+def test_advancing_through_many_intervals_at_once_is_each_interval_in_turn():
+    """`ArmDynamics.advance` computes every interval's reference (arcs, element lengths, node coordinates) in one
+    batch; the tips are those of one interval per call, to the round-off of a batched numpy reduction (~1 ulp of
+    the kinematics; a misaligned interval would be millimetres off)."""
+    from softarm_fem.fe_dynamics import ArmDynamics
+
+    spec = default_arm()
+    lo, hi = spec.pressure_bounds
+    u = np.linspace(0.0, 1.0, 6)[:, None] * (hi - lo) * np.array([0.8, 0.0, 0.3, 0.0, 0.6, 0.1]) + lo
+    times = 0.01 * np.arange(1, 7)
+    batch, single = ArmDynamics(spec), ArmDynamics(spec)
+    batch.reset(lo, 0.2)
+    single.reset(lo, 0.2)
+    tips = batch.advance(u, times)
+    for k in range(6):
+        np.testing.assert_allclose(tips[k], single.step(u[k], 0.01), rtol=0.0, atol=1e-12)

@@ -38,3 +38,14 @@ def test_euler_parameters_batch_equals_the_single_version():
 def test_arc_lengths_exact_for_circle(arc):
     pos, rot = arc(5, kappa=2.0, length=1.3)
     assert np.allclose(arc_lengths(pos, rot), 1.3 / 5, rtol=1e-12)
+
+
+def test_arc_lengths_of_a_batch_of_curves_are_each_curves_bit_for_bit(arc):
+    """The time plant computes every integrator step's reference at once; it must be exactly the per-step one."""
+    curves = [arc(6, kappa=k, length=0.17) for k in (0.5, 1.5, 4.0)]
+    pos = np.stack([c[0] for c in curves])
+    rot = np.stack([c[1] for c in curves])
+    batch = arc_lengths(pos, rot)
+    assert batch.shape == (3, 6)
+    for k, (p, r) in enumerate(curves):
+        np.testing.assert_array_equal(batch[k], arc_lengths(p, r))
