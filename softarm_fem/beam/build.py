@@ -13,7 +13,7 @@ import numpy as np
 from exudyn import itemInterface as ei
 
 from .config import BeamSection, Formulation
-from .rotations import euler_parameters
+from .rotations import euler_parameters, euler_parameters_batch
 
 
 def add_node(mbs: exu.MainSystem, reference: Sequence[float], formulation: Formulation) -> int:
@@ -104,6 +104,16 @@ def add_clamp(
     for c in coords:
         marker = mbs.AddMarker(ei.MarkerNodeCoordinate(nodeNumber=node, coordinate=c))
         mbs.AddObject(ei.CoordinateConstraint(markerNumbers=[ground_marker, marker], offset=float(target[c])))
+
+
+def node_coordinates(pos: np.ndarray, rot: np.ndarray, formulation: Formulation) -> np.ndarray:
+    """Node reference coordinates of nodes (..., N+1, 3) [m] and frames (..., N+1, 3, 3): shape (..., N+1, 7) (GE:
+    position, Euler parameters) or (..., N+1, 6) (ANCF); leading axes are a batch of references."""
+    if formulation == "ge_beam":
+        ep = euler_parameters_batch(rot.reshape(-1, 3, 3)).reshape(*rot.shape[:-2], 4)
+        return np.concatenate([pos, ep], axis=-1)
+    # ANCF: unit slope along the tangent, consistent with element lengths equal to the arc length
+    return np.concatenate([pos, rot[..., 0]], axis=-1)
 
 
 def add_point_mass(mbs: exu.MainSystem, node: int, mass: float, formulation: Formulation) -> int:

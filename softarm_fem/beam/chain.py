@@ -22,7 +22,7 @@ from .predictors import (
     pose_displacement,
 )
 from .results import DynamicResult, SolverNotConvergedError, StaticResult
-from .rotations import arc_lengths, euler_parameters_batch, minimal_rotation, rotation_from_euler_parameters
+from .rotations import arc_lengths, close, euler_parameters_batch, minimal_rotation, rotation_from_euler_parameters
 
 
 class BeamChain:
@@ -104,13 +104,8 @@ class BeamChain:
         return sections
 
     def reference_coordinates(self, pos: np.ndarray, rot: np.ndarray) -> np.ndarray:
-        """Node reference coordinates of nodes (..., N+1, 3) [m] and frames (..., N+1, 3, 3): shape (..., N+1, 7) (GE:
-        position, Euler parameters) or (..., N+1, 6) (ANCF); leading axes are a batch of references."""
-        if self.formulation == "ge_beam":
-            ep = euler_parameters_batch(rot.reshape(-1, 3, 3)).reshape(*rot.shape[:-2], 4)
-            return np.concatenate([pos, ep], axis=-1)
-        # ANCF: unit slope along the tangent, consistent with element lengths equal to the arc length
-        return np.concatenate([pos, rot[..., 0]], axis=-1)
+        """`build.node_coordinates` of this chain's formulation (leading axes: a batch of references)."""
+        return build.node_coordinates(pos, rot, self.formulation)
 
     def _build(self) -> None:
         mbs, form = self.mbs, self.formulation
@@ -310,21 +305,13 @@ class BeamChain:
         rotations = np.asarray(rotations, dtype=float)
         if positions.shape != self._ref_pos.shape or rotations.shape != self._ref_rot.shape:
             raise ValueError(f"new reference must have shapes {self._ref_pos.shape} and {self._ref_rot.shape}")
-        # np.allclose's test (|a - b| <= atol + 1e-5 |b|), written out: this runs at every integrator step
-        p0, r0 = self._ref_pos[0], self._ref_rot[0]
-        if not (
-            (np.abs(positions[0] - p0) <= 1e-12 + 1e-5 * np.abs(p0)).all()
-            and (np.abs(rotations[0] - r0) <= 1e-10 + 1e-5 * np.abs(r0)).all()
-        ):
+        if not (close(positions[0], self._ref_pos[0], 1e-12) and close(rotations[0], self._ref_rot[0], 1e-10)):
             raise ValueError("the clamped node 0 must keep its reference pose")
         self._assemble()
         old = self._ref_coords
         lengths = arc_lengths(positions, rotations) if lengths is None else np.asarray(lengths, dtype=float)
-        new = (
-            self.reference_coordinates(positions, rotations)
-            if coordinates is None
-            else np.array(coordinates, dtype=float)  # a copy: the quaternion flip below writes into it
-        )
+        # a copy of given coordinates: the quaternion flip below writes into it
+        new = self.reference_coordinates(positions, rotations) if coordinates is None else np.array(coordinates)
         if self.formulation == "ge_beam":
             # keep the quaternion sign continuous, otherwise ref + displacement jumps to the antipode
             flip = np.einsum("ij,ij->i", old[:, 3:], new[:, 3:]) < 0

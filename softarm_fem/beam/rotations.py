@@ -73,6 +73,12 @@ def rotation_from_euler_parameters(ep: np.ndarray) -> np.ndarray:
     return r
 
 
+def close(a: np.ndarray, b: np.ndarray, atol: float) -> bool:
+    """`np.allclose(a, b, atol=atol)` for finite arrays (|a - b| <= atol + 1e-5 |b| everywhere), without its
+    overhead (it runs at every integrator step of the arm in time)."""
+    return bool((np.abs(a - b) <= atol + 1e-5 * np.abs(b)).all())
+
+
 def arc_lengths(positions: np.ndarray, rotations: np.ndarray) -> np.ndarray:
     """Element lengths of a reference curve, exact for circular arcs between consecutive nodes.
 
@@ -134,6 +140,7 @@ def relative_transforms(positions: np.ndarray, rotations: np.ndarray) -> tuple[n
 
 __all__ = [
     "arc_lengths",
+    "close",
     "euler_parameters",
     "euler_parameters_batch",
     "minimal_rotation",
