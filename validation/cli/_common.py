@@ -136,6 +136,16 @@ def table(title: str, columns: Sequence[str], right: Sequence[str] = ()) -> Tabl
     return t
 
 
+def add_executor_options(parser: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:
+    """`--scheduler` and `--workers`: where the FE work runs (a Dask cluster, or a local pool of processes)."""
+    parser.add_argument(
+        "--scheduler", default=None, metavar="ADDR", help="Dask scheduler address, e.g. tcp://host:8786"
+    )
+    parser.add_argument(
+        "--workers", type=positive_int, default=None, help="local FE worker processes (default: one per core)"
+    )
+
+
 def add_task_options(parser: argparse.ArgumentParser) -> None:
     """`--trajectories`, `--targets`, `--payloads` [g] and `--reduced`: which tasks to run (the paper's curves and a
     lab's target files), on which reduced model."""

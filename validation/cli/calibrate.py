@@ -8,7 +8,14 @@ import dataclasses
 from typing import TYPE_CHECKING
 
 from softarm_fem.errors import SoftarmInputError
-from validation.cli._common import add_arm_option, add_json_option, arm_from_args, console, positive_int
+from validation.cli._common import (
+    add_arm_option,
+    add_executor_options,
+    add_json_option,
+    arm_from_args,
+    console,
+    positive_int,
+)
 from validation.defaults import CALIBRATE_DIR, REDUCED_ARTIFACT
 
 if TYPE_CHECKING:  # imported lazily at run time (rich and the calibration study are heavy)
@@ -31,10 +38,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=str(CALIBRATE_DIR),
         help=f"output folder (default {CALIBRATE_DIR}; datasets are reused from here)",
     )
-    p.add_argument("--scheduler", default=None, metavar="ADDR", help="Dask scheduler address, e.g. tcp://host:8786")
-    p.add_argument(
-        "--workers", type=positive_int, default=None, help="local FE worker processes (default: one per core)"
-    )
+    add_executor_options(p)
     p.add_argument(
         "--chunk-size", type=positive_int, default=d.chunk_size, help="FE samples per task (larger on clusters)"
     )

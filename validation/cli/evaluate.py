@@ -14,6 +14,7 @@ from softarm_fem.provenance import package_versions, write_json
 from validation import paper
 from validation.cli._common import (
     add_arm_option,
+    add_executor_options,
     add_json_option,
     add_task_options,
     arm_from_args,
@@ -237,8 +238,7 @@ def add_time_options(p: argparse.ArgumentParser) -> None:
         "the first)",
     )
     g.add_argument("--no-effects-budget", action="store_true", help="skip the runs with one effect off")
-    g.add_argument("--workers", type=positive_int, default=None, help="local worker processes (default: one per core)")
-    g.add_argument("--scheduler", default=None, metavar="ADDR", help="Dask scheduler address, e.g. tcp://host:8786")
+    add_executor_options(g)
 
 
 def time_config_from_args(args: argparse.Namespace) -> TimeEvaluationConfig:

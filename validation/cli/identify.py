@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from softarm_fem.errors import SoftarmInputError
-from validation.cli._common import add_arm_option, add_json_option, arm_from_args, console, positive_int, table
+from validation.cli._common import add_arm_option, add_executor_options, add_json_option, arm_from_args, console, table
 
 if TYPE_CHECKING:
     from rich.console import Console
@@ -52,10 +52,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="measurement noise per coordinate [mm] (default: the arm's sensing.noise); sets the robust loss's scale "
         "and the identifiability screen before the fit",
     )
-    p.add_argument("--scheduler", default=None, metavar="ADDR", help="Dask scheduler address, e.g. tcp://host:8786")
-    p.add_argument(
-        "--workers", type=positive_int, default=None, help="local FE worker processes (default: one per core)"
-    )
+    add_executor_options(p)
     add_arm_option(p)
     add_json_option(p)
     p.set_defaults(func=run)

@@ -13,6 +13,7 @@ from softarm_fem.provenance import package_versions, write_json
 from validation.cli._common import (
     PAYLOADS_DEFAULT,
     add_arm_option,
+    add_executor_options,
     add_json_option,
     arm_from_args,
     console,
@@ -51,10 +52,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help=f"[Hz] sampling rate of the step responses (default {STEP_RATE:g})",
     )
     p.add_argument("--out", type=output_file, required=True, metavar="CSV", help="the measurement file to write")
-    p.add_argument("--scheduler", default=None, metavar="ADDR", help="Dask scheduler address, e.g. tcp://host:8786")
-    p.add_argument(
-        "--workers", type=positive_int, default=None, help="local FE worker processes (default: one per core)"
-    )
+    add_executor_options(p)
     add_arm_option(p)
     add_json_option(p)
     p.set_defaults(func=run)
