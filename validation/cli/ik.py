@@ -4,14 +4,19 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from softarm_fem.errors import SoftarmInputError
 from softarm_fem.provenance import write_json
+from softarm_fem.spec import ArmSpec
 from validation.cli._common import add_arm_option, add_json_option, arm_from_args, console, parse_vector
 from validation.defaults import REDUCED_ARTIFACT
-from validation.units import GRAM, MM, to_kpa, to_mm
+from validation.units import GRAM, MM, to_g, to_kpa, to_mm
+
+if TYPE_CHECKING:
+    from fidelity_levels.ik import IKResult
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -38,12 +43,13 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from fidelity_levels import PCCModel
-    from fidelity_levels.fem import FEModel
+    from fidelity_levels.fem import FEModel, FESettings
 
     spec = arm_from_args(args)
     target = parse_vector(args.target, 3, "--target", "mm" if args.mm else "m") * (MM if args.mm else 1.0)
-    if not (np.isfinite(args.payload) and 0.0 <= args.payload <= 5000.0):
-        raise SoftarmInputError(f"--payload {args.payload:g} g is outside [0, 5000] g")
+    max_g = to_g(FESettings().max_payload)  # what the FE model accepts
+    if not (np.isfinite(args.payload) and 0.0 <= args.payload <= max_g):
+        raise SoftarmInputError(f"--payload {args.payload:g} g is outside [0, {max_g:g}] g")
     m = args.payload * GRAM
     out = console()
     fe = FEModel(spec)
@@ -51,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
     if args.level == "pcc":
         res = PCCModel(spec).inverse(target[None], m)
     else:
-        res = _reduced_ik(args, spec, target, m, out)
+        res = _reduced_ik(args, spec, target, m)
         if args.level == "fem":
             from fidelity_levels.fem_ik import fem_inverse
 
@@ -88,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
     return 0 if res.success[0] else 1
 
 
-def _reduced_ik(args: argparse.Namespace, spec, target: np.ndarray, m: float, out):
+def _reduced_ik(args: argparse.Namespace, spec: ArmSpec, target: np.ndarray, m: float) -> IKResult[np.ndarray]:
     """The reduced model's bounded IK (the FE IK's start)."""
     from fidelity_levels.ik import level_inverse
     from fidelity_levels.reduced import ReducedModel

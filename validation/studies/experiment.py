@@ -85,8 +85,6 @@ def simulate_measurements(
         SoftarmInputError: samples < 1, noise negative or not finite, payloads empty or implausible, steps < 0, a
             duration or rate outside its range.
     """
-    from scipy.stats import qmc
-
     from fidelity_levels.sweep import default_plant_factory, make_executor, solve_chunk
 
     if not (isinstance(samples, int | np.integer) and samples >= 1):
@@ -110,11 +108,7 @@ def simulate_measurements(
     if not (isinstance(rate, int | float) and math.isfinite(rate) and 0.0 < rate <= MAX_STEP_RATE):
         raise SoftarmInputError(f"step sampling rate {rate!r} Hz is outside (0, {MAX_STEP_RATE:g}] Hz")
     design_seed, noise_seed, step_design_seed, step_noise_seed = np.random.SeedSequence(seed).spawn(4)
-    lower, upper = spec.pressure_bounds
-    with warnings.catch_warnings():  # balance properties need n = 2^k; any n is still a low-discrepancy design
-        warnings.filterwarnings("ignore", message=".*balance properties of Sobol.*")
-        u = qmc.Sobol(d=NUM_CHAMBERS, scramble=True, seed=np.random.default_rng(design_seed)).random(samples)
-    pressures = lower + u * (upper - lower)
+    pressures = sobol_pressures(spec, samples, design_seed)
     payload = m_set[np.arange(samples) % len(m_set)]
     e = np.random.default_rng(noise_seed).standard_normal((samples, 3))
     chunks = [slice(a, a + FE_CHUNK) for a in range(0, samples, FE_CHUNK)]
@@ -164,13 +158,7 @@ def _step_responses(
 ) -> tuple[Measurements, str]:
     """The step responses of `simulate_measurements` (ids from `samples` of the caller are assigned later), and a
     note on the ones left out."""
-    from scipy.stats import qmc
-
-    lower, upper = spec.pressure_bounds
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", message=".*balance properties of Sobol.*")
-        u = qmc.Sobol(d=NUM_CHAMBERS, scramble=True, seed=np.random.default_rng(design_seed)).random(2 * steps)
-    ends = lower + u * (upper - lower)
+    ends = sobol_pressures(spec, 2 * steps, design_seed)
     times = np.arange(int(math.floor(duration * rate + 1e-9)) + 1) / rate
     commands = [
         np.vstack([ends[2 * k], np.repeat(ends[2 * k + 1][None, :], len(times) - 1, axis=0)]) for k in range(steps)
@@ -190,6 +178,18 @@ def _step_responses(
     )
     note = "" if len(ok) == steps else f" ({steps - len(ok)} did not converge and were left out)"
     return m, note
+
+
+def sobol_pressures(spec: ArmSpec, n: int, seed: np.random.SeedSequence) -> np.ndarray:
+    """n pressure sets (n, 6) [Pa] within the arm's bounds: `lower + u (upper - lower)`, u the first n points of the
+    scrambled Sobol sequence in 6 dimensions, scrambled from `default_rng(seed)`."""
+    from scipy.stats import qmc
+
+    lower, upper = spec.pressure_bounds
+    with warnings.catch_warnings():  # balance properties need n = 2^k; any n is still a low-discrepancy design
+        warnings.filterwarnings("ignore", message=".*balance properties of Sobol.*")
+        u = qmc.Sobol(d=NUM_CHAMBERS, scramble=True, seed=np.random.default_rng(seed)).random(n)
+    return lower + u * (upper - lower)
 
 
 def replay_series(spec: ArmSpec, settings: Any, pressures: np.ndarray, times: np.ndarray, payload: float) -> np.ndarray:
@@ -212,4 +212,5 @@ __all__ = [
     "STEP_RATE",
     "replay_series",
     "simulate_measurements",
+    "sobol_pressures",
 ]

@@ -151,6 +151,10 @@ class Evaluator:
             self.cache.popitem(last=False)
         return out
 
+    def know(self, x: np.ndarray, tips: np.ndarray) -> None:
+        """Take `tips` (N, 3) [m] as the FE tips of x without solving (another evaluator's, for the same arm)."""
+        self.cache[np.asarray(x, dtype=float).tobytes()] = np.asarray(tips, dtype=float)
+
     def residual(self, x: np.ndarray) -> np.ndarray:
         """measured - FE tips on the fit samples, stacked (3 N,) [m]; `PENALTY` where an FE solve failed."""
         r = (self.tips_measured - self.tips([x])[0]).reshape(-1)

@@ -184,7 +184,7 @@ def identify(
                 fit_rms=stage.fit_rms,
                 heldout_rms=rms(held_res[np.isfinite(held_res).all(axis=1)]),
                 singular_values=stage.overall.singular_values,
-                simulated_s=ev.work,
+                simulated_s=stage.work,  # the fit and the propagation of the statics' uncertainty
                 conditional_std_errors=conditional,
             )
         held_obs_static = Poses(data, held_poses, settings)
@@ -247,6 +247,7 @@ class _Stage:
     converged: bool
     dynamic: bool
     identified: tuple[Parameter, ...]  # the parameters of `final`, in its order
+    tips: np.ndarray  # FE tips of the observations at the optimum, (N, 3) [m]
     jacobian: np.ndarray | None  # d residual / dx of `identified` at the optimum, (m, k) [m per unit of x]
 
 
@@ -264,7 +265,9 @@ def _with_static_uncertainty(
     assert static.final is not None and dynamic.final is not None and dynamic.jacobian is not None
     say(f"  propagating the uncertainty of {len(static.identified)} identified static parameters into the dynamics")
     ev = Evaluator(dynamic.spec, static.identified, series, pool, noise, say)
-    j_ds = ev.jacobian(np.zeros(len(static.identified)), range(len(static.identified)))
+    x0 = np.zeros(len(static.identified))  # the identified arm itself, whose replays the dynamic fit ended on
+    ev.know(x0, dynamic.tips)
+    j_ds = ev.jacobian(x0, range(len(static.identified)))
     sensitivity = -np.linalg.lstsq(dynamic.jacobian, j_ds, rcond=None)[0]  # (k_d, k_s)
     cov_s = static.final.correlation * np.outer(static.final.std_x, static.final.std_x)
     cov_d = dynamic.final.correlation * np.outer(dynamic.final.std_x, dynamic.final.std_x)
@@ -339,6 +342,7 @@ def _fit_stage(ev: Evaluator, cfg: _StageConfig) -> _Stage:
         converged=converged,
         dynamic=isinstance(ev.obs, Series),
         identified=tuple(params[i] for i in active) if final is not None else (),
+        tips=ev.tips([x])[0],
         jacobian=ev.jacobian(x, active) if final is not None else None,
     )
 
