@@ -9,7 +9,7 @@ import sys
 import pytest
 
 from validation.cli import main
-from validation.studies.time_report import ROW_KEYS
+from validation.studies.evaluation.in_time.results import ROW_KEYS
 
 TINY = [
     "evaluate", "--time", "--trajectories", "circle", "--payloads", "100", "--points", "1", "--time-budget", "0.3",

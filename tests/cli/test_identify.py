@@ -12,8 +12,8 @@ import pytest
 
 from softarm_fem.spec import default_arm, load_arm
 from validation.cli import main
-from validation.studies.experiment import simulate_measurements
-from validation.studies.measurements import write_measurements
+from validation.studies.measurements.experiment import simulate_measurements
+from validation.studies.measurements.format import write_measurements
 
 REPORT_KEYS = {
     "parameters", "residual_rms_mm", "heldout_rms_mm", "heldout_by_payload", "identifiable", "unidentifiable",

@@ -10,7 +10,7 @@ import pytest
 
 from softarm_fem import default_arm
 from validation.cli import main
-from validation.studies.measurements import read_measurements
+from validation.studies.measurements.format import read_measurements
 
 
 def one_line_error(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:

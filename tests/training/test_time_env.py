@@ -216,7 +216,7 @@ def test_a_policy_trained_in_time_is_refused_in_another_loop(timed_run, model):
 
 
 def test_the_policy_trained_in_time_runs_on_the_fe_arm_in_time(timed_run, model):
-    from validation.studies.time_episodes import Episode, run_episode
+    from validation.studies.evaluation.in_time.episodes import Episode, run_episode
 
     spec = model.spec
     policy = load_policy(timed_run.directory, spec)

@@ -14,9 +14,7 @@ from softarm_fem import default_arm
 from softarm_fem.errors import SoftarmInputError
 from validation.cli import build_parser, main
 from validation.cli._common import tasks_from_args
-from validation.studies.evaluation import EvaluationConfig
-from validation.studies.fidelity import ValidationConfig
-from validation.studies.time_evaluation import (
+from validation.studies.evaluation.in_time.run import (
     DEFAULT_SPEED,
     FINE_POINTS,
     TimeEvaluationConfig,
@@ -24,7 +22,9 @@ from validation.studies.time_evaluation import (
     moving_targets,
     plan_episodes,
 )
-from validation.studies.trajectories import (
+from validation.studies.evaluation.static.run import EvaluationConfig
+from validation.studies.fidelity.run import ValidationConfig
+from validation.trajectories import (
     check_trajectory,
     circle,
     closed_polyline_length,

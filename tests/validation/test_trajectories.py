@@ -3,8 +3,8 @@ import pytest
 
 from fidelity_levels import PCCModel
 from softarm_fem import default_arm
-from validation.studies.trajectories import CircleSpec, circle, representative_targets, trajectory, viviani
 from validation.studies.workspace import sample_workspace
+from validation.trajectories import CircleSpec, circle, representative_targets, trajectory, viviani
 
 
 def test_circle_is_the_papers_circle():

@@ -149,7 +149,7 @@ def add_executor_options(parser: argparse.ArgumentParser | argparse._ArgumentGro
 def add_task_options(parser: argparse.ArgumentParser) -> None:
     """`--trajectories`, `--targets`, `--payloads` [g] and `--reduced`: which tasks to run (the paper's curves and a
     lab's target files), on which reduced model."""
-    from validation.studies.trajectories import TRAJECTORIES
+    from validation.trajectories import TRAJECTORIES
 
     names = ",".join(TRAJECTORIES)
     parser.add_argument(
@@ -171,7 +171,7 @@ def add_task_options(parser: argparse.ArgumentParser) -> None:
 def tasks_from_args(args: argparse.Namespace) -> tuple[tuple[str, ...], tuple[float, ...]]:
     """(trajectory names, payloads [kg]) of `add_task_options`, each checked (every target file read) before any
     work: the built-in curves of `--trajectories`, then the files of `--targets`."""
-    from validation.studies.trajectories import TRAJECTORIES, check_trajectory, is_target_file
+    from validation.trajectories import TRAJECTORIES, check_trajectory, is_target_file
     from validation.units import GRAM
 
     files = tuple(dict.fromkeys(s.strip() for s in (args.targets or "").split(",") if s.strip()))

@@ -26,20 +26,20 @@ from validation.cli._common import (
     table,
     tasks_from_args,
 )
-from validation.studies.evaluation import (
+from validation.studies.evaluation.in_time.episodes import TIME_PLANTS, TIME_TASKS
+from validation.studies.evaluation.in_time.run import DEFAULT_SPEED, MAX_CONTROL_HZ, TimeEvaluationConfig
+from validation.studies.evaluation.policies import load_policies
+from validation.studies.evaluation.static.run import (
     CONTROLLERS,
     PLANTS,
     EvaluationConfig,
     EvaluationReport,
     evaluate_controllers,
 )
-from validation.studies.policies import load_policies
-from validation.studies.time_episodes import TIME_PLANTS, TIME_TASKS
-from validation.studies.time_evaluation import DEFAULT_SPEED, MAX_CONTROL_HZ, TimeEvaluationConfig
-from validation.studies.trajectories import trajectory_stem
+from validation.trajectories import trajectory_stem
 
 if TYPE_CHECKING:
-    from validation.studies.time_report import TimeReport
+    from validation.studies.evaluation.in_time.results import TimeReport
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -114,7 +114,7 @@ def run(args: argparse.Namespace) -> int:
     print_table1(report, out)
     out.print(f"{wall:.1f} s on this machine")
     if args.plots:
-        from validation.reporting.figures import plot_policy_tracking
+        from validation.studies.evaluation.static.figures import plot_policy_tracking
 
         for traj in config.trajectories:
             path = plot_policy_tracking(report, traj, Path(args.plots) / f"tracking_{trajectory_stem(traj)}.png")
@@ -185,7 +185,7 @@ TIME_ONLY = (
 
 def add_time_options(p: argparse.ArgumentParser) -> None:
     """The options of `softarm evaluate --time` (docs/evaluation_in_time.md)."""
-    from validation.studies.time_controllers import TIME_CONTROLLERS
+    from validation.studies.evaluation.in_time.controllers import TIME_CONTROLLERS
 
     d = TimeEvaluationConfig()
     g = p.add_argument_group("evaluation in time (--time)")
@@ -243,7 +243,7 @@ def add_time_options(p: argparse.ArgumentParser) -> None:
 
 def time_config_from_args(args: argparse.Namespace) -> TimeEvaluationConfig:
     """The `TimeEvaluationConfig` of the command line (each flag checked, naming the flag)."""
-    from validation.studies.time_controllers import TIME_CONTROLLERS
+    from validation.studies.evaluation.in_time.controllers import TIME_CONTROLLERS
     from validation.units import GRAM
 
     if args.reduced:
@@ -302,8 +302,8 @@ def parse_lap_times(
 
 def run_time(args: argparse.Namespace) -> int:
     """`softarm evaluate --time`: the table, the figures and the JSON of `evaluate_in_time`."""
-    from validation.reporting.time_evaluation import plot_time_convergence, plot_time_tracking
-    from validation.studies.time_evaluation import config_dict, evaluate_in_time, plan_episodes
+    from validation.studies.evaluation.in_time.figures import plot_time_convergence, plot_time_tracking
+    from validation.studies.evaluation.in_time.run import config_dict, evaluate_in_time, plan_episodes
 
     spec = arm_from_args(args)
     config = time_config_from_args(args)
@@ -357,8 +357,8 @@ def run_time(args: argparse.Namespace) -> int:
 
 
 def print_time_tables(report: TimeReport, out) -> None:
-    """The tables of `validation.reporting.time_evaluation.time_tables`, with rich."""
-    from validation.reporting.time_evaluation import time_tables
+    """The tables of `validation.studies.evaluation.in_time.figures.time_tables`, with rich."""
+    from validation.studies.evaluation.in_time.figures import time_tables
 
     for t in time_tables(report):
         tab = table(t.title, t.columns)

@@ -67,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
         resolve_parameters,
     )
     from validation.studies.identification.output import write_identification
-    from validation.studies.measurements import read_measurements
+    from validation.studies.measurements.format import read_measurements
     from validation.units import MM
 
     parameters = None if args.parameters is None else resolve_parameters(args.parameters)

@@ -25,7 +25,7 @@ from validation.units import GRAM, MM, to_g
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from validation.studies.experiment import STEP_DURATION, STEP_RATE
+    from validation.studies.measurements.experiment import STEP_DURATION, STEP_RATE
 
     p = sub.add_parser("measure", help="simulate tip measurements on the FE ground truth and write them as CSV")
     p.add_argument("--samples", type=positive_int, required=True, help="scrambled-Sobol pressure sets")
@@ -60,8 +60,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from validation.cli.calibrate import check_scheduler
-    from validation.studies.experiment import simulate_measurements
-    from validation.studies.measurements import write_measurements
+    from validation.studies.measurements.experiment import simulate_measurements
+    from validation.studies.measurements.format import write_measurements
 
     if not (math.isfinite(args.noise_mm) and args.noise_mm >= 0.0):
         raise SoftarmInputError(f"--noise-mm {args.noise_mm:g} must be a finite number >= 0 mm")

@@ -38,7 +38,7 @@ def run(args: argparse.Namespace) -> int:
     out = console()
     identification: dict = {}
     if args.data is not None:
-        from validation.pipeline_identify import identify_stage
+        from validation.pipeline.identify import identify_stage
 
         Path(args.out).mkdir(parents=True, exist_ok=True)
         label = args.arm or "the embedded default arm"

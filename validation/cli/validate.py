@@ -20,7 +20,7 @@ from validation.cli._common import (
     table,
     tasks_from_args,
 )
-from validation.studies.fidelity import (
+from validation.studies.fidelity.run import (
     LEVELS,
     ValidationConfig,
     make_levels,
@@ -57,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
     print_report(report, out)
     out.print(f"{wall:.1f} s on this machine")
     if args.plots:
-        from validation.reporting.figures import plot_mae_vs_payload, plot_tracking
+        from validation.studies.fidelity.figures import plot_mae_vs_payload, plot_tracking
 
         d = Path(args.plots)
         written = [
@@ -108,8 +108,8 @@ def print_report(report, out) -> None:
 
 def _backbone_figure(spec, path: Path) -> Path:
     from fidelity_levels import PCCModel
-    from validation.reporting.figures import plot_backbones
-    from validation.studies.trajectories import representative_targets
+    from validation.studies.fidelity.figures import plot_backbones
+    from validation.trajectories import representative_targets
 
     targets = representative_targets()
     return plot_backbones(spec, path, PCCModel(spec).inverse(targets, np.zeros(len(targets))).pressures)

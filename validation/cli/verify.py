@@ -78,7 +78,7 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         write_json(args.json, report.to_dict())
     if args.plot and mc is not None:
-        from validation.reporting.figures import plot_convergence
+        from validation.studies.verification.figures import plot_convergence
 
         plot_convergence(report, args.plot)
     return 0 if report.passed else 1

@@ -6,8 +6,8 @@ import argparse
 
 from fidelity_levels import PCCModel
 from validation.cli._common import add_arm_option, arm_from_args, console, positive_int
-from validation.studies.trajectories import circle, viviani
 from validation.studies.workspace import sample_workspace
+from validation.trajectories import circle, viviani
 from validation.units import to_mm
 
 
@@ -22,7 +22,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from validation.reporting.plots import pyplot
+    from validation.plots import pyplot
 
     plt = pyplot()
     spec = arm_from_args(args)
@@ -40,7 +40,7 @@ def run(args: argparse.Namespace) -> int:
         ax.set_title(f"{label} view")
     axes[0].legend(loc="upper right", fontsize=8)
     fig.suptitle(f"arm '{spec.name}' ({spec.spec_hash}): {args.samples} sampled pressure sets")
-    from validation.reporting.plots import save_figure
+    from validation.plots import save_figure
 
     path = save_figure(fig, args.plot)
     console().print(f"wrote {path}")

@@ -15,7 +15,7 @@ from fidelity_levels.fem import FESettings
 from fidelity_levels.sweep import default_plant_factory, solve_chunk
 from softarm_fem.beam import SolverNotConvergedError
 from softarm_fem.spec import ArmSpec
-from validation.studies.experiment import replay_series
+from validation.studies.measurements.experiment import replay_series
 from validation.units import to_mm
 
 from .parameters import Parameter, apply_values
@@ -24,7 +24,7 @@ from .result import rms
 if TYPE_CHECKING:
     import concurrent.futures as cf
 
-    from validation.studies.measurements import Measurements
+    from validation.studies.measurements.format import Measurements
 
 ROBUST_SCALE = 3.0
 """[noise std] residual at which a robust loss ("soft_l1", ...) turns from quadratic to linear."""

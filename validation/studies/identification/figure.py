@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from validation.reporting.plots import pyplot, save_figure
+from validation.plots import pyplot, save_figure
 from validation.units import to_g, to_mm
 
 from .result import IdentificationResult

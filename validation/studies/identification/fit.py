@@ -58,7 +58,7 @@ from .result import IdentificationResult, ParameterEstimate, SeriesFit, payload_
 if TYPE_CHECKING:
     import concurrent.futures as cf
 
-    from validation.studies.measurements import Measurements
+    from validation.studies.measurements.format import Measurements
 
 LOSSES = ("linear", "soft_l1", "huber", "cauchy", "arctan")
 """The least-squares losses of `scipy.optimize.least_squares`."""

@@ -1,0 +1,175 @@
+"""The whole pipeline, for real: FE verification, FE sweeps, reduced-model fit, validation, rsl-rl PPO for RRL and RL,
+evaluation on the reduced and FE plants, report.
+
+The default run uses a smoke size (every stage, a few FE solves and PPO iterations, under a minute); the slow test
+runs the `--quick` size (about 2 minutes on 2 cores), where the README's numbers must already hold."""
+
+import dataclasses
+import json
+
+import pytest
+
+from validation.paper import PAYLOADS_G, TARGET_REDUCED_HOLDOUT_MM
+from validation.pipeline import Pipeline, PipelineConfig
+from validation.pipeline.results import PipelineSummary
+
+# rewritten by every run, reused or not: the summary, the report and the two figures drawn from the summary
+_PER_RUN = {"summary.json", "report.md", "figures/fig8_learning_curves.png", "figures/sim_to_sim_gap.png"}
+
+
+def _stage_files(out):
+    """{relative path: (mtime [ns], size [B])} of everything the stages wrote."""
+    files = {str(p.relative_to(out)): p.stat() for p in out.rglob("*") if p.is_file()}
+    return {k: (s.st_mtime_ns, s.st_size) for k, s in files.items() if k not in _PER_RUN}
+
+
+SMOKE = dataclasses.replace(
+    PipelineConfig.quick_config(),
+    rrl_steps=3_000,
+    rl_steps=3_000,
+    calibration_samples=48,
+    holdout_pressure_sets=4,
+    anchor_every=25,
+    reduced_steps=100,
+    fe_checkpoints=1,
+    fe_eval_targets_per_payload=1,
+    points=3,
+    time_points=1,
+    time_budget=0.5,
+    time_payloads=(0.2,),
+    time_laps=(("circle", 1.0), ("viviani", 1.0)),
+    time_rates=(10.0,),
+    time_effects_budget=False,
+    pcc_rrl_steps=3_000,
+    pcc_rl_steps=3_000,
+    time_rrl_steps=3_000,
+    time_rl_steps=3_000,
+)
+"""Every stage for real at the smallest size that still exercises it (a few PPO iterations per method)."""
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("pipeline")
+    summary = Pipeline(out, config=SMOKE, log=lambda _s: None).execute()
+    return out, summary
+
+
+@pytest.mark.slow
+def test_quick_pipeline_meets_the_readme_claims(tmp_path):
+    summary = Pipeline(tmp_path, config=PipelineConfig.quick_config(), log=lambda _s: None).execute()
+    assert summary.verify_passed is True
+    # the README's claim for the reduced model, here at the quick size: below 1 mm held-out MAE against FE
+    assert summary.calibration_holdout_mae_mm < TARGET_REDUCED_HOLDOUT_MM
+    # on the ground truth, RRL (60k steps here) at least halves the error of the IK prior it starts from
+    mae = {(r.trajectory, r.payload_g, r.controller, r.plant): r.mae_mm for r in summary.table1}
+    for traj in ("circle", "viviani"):
+        for g in PAYLOADS_G:
+            assert mae[(traj, g, "rrl", "fem")] < 0.5 * mae[(traj, g, "ik_open_loop", "fem")], (traj, g)
+
+
+def test_pipeline_end_to_end(quick_run):
+    out, summary = quick_run
+    assert summary.verify_passed is True
+    assert json.loads((out / "summary.json").read_text()) == json.loads(json.dumps(summary.to_json()))
+    combos = {(r.trajectory, r.payload_g, r.controller, r.plant) for r in summary.table1}
+    assert len(combos) == len(summary.table1) == 2 * 4 * 4 * 2  # trajectories x payloads x controllers x plants
+    assert {r.payload_g for r in summary.table1} == set(PAYLOADS_G)
+    # the gap is reported for both policies, at every trajectory and payload
+    assert {(g.policy, g.trajectory, g.payload_g) for g in summary.gap} == {
+        (p, t, g) for p in ("rl", "rrl") for t in ("circle", "viviani") for g in PAYLOADS_G
+    }
+    assert [s.seed for s in summary.efficiency.rrl.seeds] == [s.seed for s in summary.efficiency.rl.seeds] == [0]
+    for name in (
+        "fig4_ik_mae_vs_payload",
+        "fig6_tracking_viviani",
+        "fig7_tracking_circle",
+        "fig8_learning_curves",
+        "sim_to_sim_gap",
+        "mesh_convergence",
+        "time_tracking",
+        "time_convergence",
+    ):
+        assert (out / "figures" / f"{name}.png").read_bytes()[:4] == b"\x89PNG"
+    # the evaluation in time: every controller on both plants, on both tasks
+    rows = summary.time_evaluation["rows"]
+    assert {(r["controller"], r["plant"], r["task"]) for r in rows} == {
+        (c, p, t)
+        for c in ("ik_open_loop", "jacobian_closed_loop", "rrl", "rl")
+        for p in ("fem_static", "fem_time")
+        for t in ("points", "moving")
+    }
+
+
+def test_the_ladder_has_every_training_level_on_both_plants_and_the_gap_in_time(quick_run):
+    _, summary = quick_run
+    keys = {"train_level", "randomised", "policy", "eval_plant", "trajectory", "payload_g", "mae_mm"}
+    assert all(set(r) == keys for r in summary.ladder)
+    cells = {(r["train_level"], r["randomised"], r["policy"], r["eval_plant"]) for r in summary.ladder}
+    trained = {("pcc", False), ("reduced", False), ("reduced_time", False), ("reduced_time", True)}
+    assert cells == {
+        (lv, rand, p, e) for lv, rand in trained for p in ("rrl", "rl") for e in ("fem_static", "fem_time")
+    } | {(None, False, p, e) for p in ("jacobian_closed_loop", "ik_open_loop") for e in ("fem_static", "fem_time")}
+    assert {r["payload_g"] for r in summary.ladder} == {200.0} and all(r["mae_mm"] > 0 for r in summary.ladder)
+    # a gap for every trained policy, trajectory and payload; it is its fem_time cell minus its own level's MAE
+    assert {(g["policy"], g["train_level"], g["randomised"], g["trajectory"]) for g in summary.gap_time_mm} == {
+        (p, lv, rand, t) for lv, rand in trained for p in ("rrl", "rl") for t in ("circle", "viviani")
+    }
+    fem_time = {(r["policy"], r["train_level"], r["randomised"], r["trajectory"]): r["mae_mm"] for r in summary.ladder
+                if r["eval_plant"] == "fem_time"}  # fmt: skip
+    for g in summary.gap_time_mm:
+        assert g["gap_mm"] == pytest.approx(fem_time[(g["policy"], g["train_level"], g["randomised"], g["trajectory"])]
+                                            - g["train_mae_mm"])  # fmt: skip
+    eff = summary.efficiency_time
+    assert {"rrl_steps_to_5mm", "rl_steps_to_5mm"} <= set(eff)
+    for name in ("rrl", "rl"):
+        interval = eff[f"{name}_steps_to_5mm"]
+        assert interval is None or 0 <= interval[0] <= interval[1] <= eff["budgets"][name]
+        assert eff["runs"][name]["evaluated"], "no checkpoint was simulated on the FE in time"
+    assert summary.calibration_time["fe_transients"] > 0 and "heldout_mae_mm" in summary.calibration_time
+
+
+def test_report_opens_with_the_headline_and_keeps_verification_for_the_appendix(quick_run):
+    out, summary = quick_run
+    report = (out / "report.md").read_text()
+    sections = [line for line in report.splitlines() if line.startswith("## ")]
+    assert sections[0] == "## Headline"
+    assert sections[1] == "## The fidelity ladder of training (headline table)"
+    assert sections[2].startswith("## 1. The fidelity ladder and Table 1")
+    assert sections[3].startswith("## 2. Sim-to-sim gap")
+    ladder = report.split("## The fidelity ladder of training")[1].split("## 1.")[0]
+    for level in ("PCC (static)", "reduced (static)", "reduced in time", "reduced in time, randomised"):
+        assert f"| {level} | rrl |" in ladder and f"| {level} | rl |" in ladder
+    assert "RRL trained in time, on the FE in time" in ladder and "RRL reaches 5 mm on the FE in time" in ladder
+    assert sections[-1] == "## Appendix A. Verification cases"
+    headline = report.split("## 1.")[0]
+    assert f"{summary.calibration_holdout_mae_mm:.3f} mm" in headline and "FE verification: passed" in headline
+    # no verification row before the appendix
+    assert "| mattiasson_" not in report.split("## Appendix A")[0]
+
+
+def test_rerun_reuses_every_finished_stage_and_recomputes_nothing(quick_run):
+    out, first = quick_run
+    before = _stage_files(out)
+    again = Pipeline(out, config=SMOKE, log=lambda _s: None).execute()
+    assert set(again.reused_stages) == {
+        "verify",
+        "calibrate",
+        "validate",
+        "train rrl-s0",
+        "train rl-s0",
+        "evaluate",
+        "evaluate_time",
+        "calibrate_time",
+        *(f"train {p}-{v}-s0" for p in ("rrl", "rl") for v in ("pcc", "time", "time-rand")),
+        *(f"ladder {v}" for v in ("reduced", "pcc", "time", "time_rand")),
+        "efficiency_time",
+    }
+    # a stage that recomputed would have rewritten its JSON, datasets, checkpoints or figures (atomic renames)
+    assert _stage_files(out) == before
+    # what the resumed run read back is what the first run computed
+    fresh, resumed = first.to_json(), again.to_json()
+    for per_run in ("wall_s", "reused_stages"):
+        fresh.pop(per_run), resumed.pop(per_run)
+    assert json.loads(json.dumps(resumed)) == json.loads(json.dumps(fresh))
+    assert PipelineSummary.from_json(again.to_json()) == again

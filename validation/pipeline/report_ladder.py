@@ -1,0 +1,180 @@
+"""report.md's fidelity ladder of training: which level to train on, judged on both FE plants, and the targets in time.
+
+Reads only summary.json's ``ladder``, ``gap_time_mm``, ``efficiency_time`` and ``calibration_time`` (see
+`validation.studies.training_in_time.ladder` and `validation.pipeline.in_time`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from typing import Any
+
+from validation import paper
+
+TARGET_TIME_MAE_MM = 2.0
+"""[mm] RRL trained on the dynamic reduced model, on the FE in time, at every payload on both trajectories."""
+TARGET_TIME_GAP_MM = 0.5
+"""[mm] its sim-to-sim gap in time."""
+TARGET_PIPELINE_MIN = 30.0
+"""[min] the full pipeline on 2 cores."""
+
+_LEVEL_LABELS = {
+    ("pcc", False): "PCC (static)",
+    ("reduced", False): "reduced (static)",
+    ("reduced_time", False): "reduced in time",
+    ("reduced_time", True): "reduced in time, randomised",
+    (None, False): "none (model-based on PCC)",
+}
+
+
+def _range(values: Iterable[float]) -> str:
+    v = [x for x in values if x is not None]
+    if not v:
+        return "–"
+    lo, hi = min(v), max(v)
+    return f"{lo:.1f}" if abs(hi - lo) < 0.05 else f"{lo:.1f}–{hi:.1f}"
+
+
+def ladder_section(summary: Any) -> list[str]:
+    """The ladder table (MAE ranges over 0–300 g), the gap in time, and the targets in time, said plainly."""
+    rows: list[dict[str, Any]] = summary.ladder
+    lines = ["## The fidelity ladder of training (headline table)", ""]
+    if not rows:
+        return [*lines, "Not run (`PipelineConfig.ladder` off).", ""]
+    trajectories = list(dict.fromkeys(r["trajectory"] for r in rows))
+    gaps = summary.gap_time_mm
+    lines += [
+        "Which model does a lab need to train on? Each policy (rows: its training level) tracks the paper's "
+        "trajectories as moving targets at the arm's control rate, deciding from the measured tip; cells: MAE "
+        "[mm] over 0–300 g on the static FE (`fem_static`: a new equilibrium every period) and on the FE in time "
+        "(`fem_time`: inertia, valve lag, creep, the sensor). `gap` = MAE on the FE in time − MAE on the "
+        "policy's own training level, on the same targets.",
+        "",
+    ]
+    header = ["trained on", "policy"]
+    header += [f"{t} {p}" for t in trajectories for p in ("fem_static", "fem_time")]
+    header += ["gap in time [mm]"]
+    body = []
+    groups = dict.fromkeys((r["train_level"], r["randomised"], r["policy"]) for r in rows)
+    for level, randomised, policy in groups:
+        cells = []
+        for t in trajectories:
+            for p in ("fem_static", "fem_time"):
+                cells.append(
+                    _range(
+                        r["mae_mm"]
+                        for r in rows
+                        if (r["train_level"], r["randomised"], r["policy"], r["trajectory"], r["eval_plant"])
+                        == (level, randomised, policy, t, p)
+                    )
+                )
+        gap = [
+            g["gap_mm"] for g in gaps if (g["train_level"], g["randomised"], g["policy"]) == (level, randomised, policy)
+        ]
+        body.append([_LEVEL_LABELS.get((level, randomised), str(level)), policy, *cells, _signed_range(gap)])
+    lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(row) + " |" for row in body]
+    return [*lines, "", *time_targets(summary), ""]
+
+
+def _signed_range(values: list[float]) -> str:
+    if not values:
+        return "–"
+    lo, hi = min(values), max(values)
+    return f"{lo:+.1f}" if abs(hi - lo) < 0.05 else f"{lo:+.1f} to {hi:+.1f}"
+
+
+def time_targets(summary: Any) -> list[str]:
+    """The targets of training in time, each said plainly as met or missed."""
+    rows = summary.ladder
+
+    def mae(level: str | None, policy: str, plant: str) -> list[float]:
+        return [
+            r["mae_mm"]
+            for r in rows
+            if (r["train_level"], r["randomised"], r["policy"], r["eval_plant"]) == (level, False, policy, plant)
+        ]
+
+    rrl = mae("reduced_time", "rrl", "fem_time")
+    jac = mae(None, "jacobian_closed_loop", "fem_time")
+    out = []
+    if rrl:
+        worst = max(rrl)
+        verdict = "met" if worst <= TARGET_TIME_MAE_MM else "MISSED"
+        out.append(
+            f"- RRL trained in time, on the FE in time ≤ {TARGET_TIME_MAE_MM:g} mm at every payload on both "
+            f"trajectories: {verdict} (worst {worst:.2f} mm; paper, on its own model: 4.8–7.6 mm)."
+        )
+        if jac:
+            better = _paired_better(rows)
+            out.append(
+                f"- ... and better than the Jacobian closed loop on the same plant and targets: "
+                f"{'met' if better else 'MISSED'} (Jacobian loop {_range(jac)} mm)."
+            )
+    key = ("reduced_time", False, "rrl")
+    gaps = [abs(g["gap_mm"]) for g in summary.gap_time_mm if (g["train_level"], g["randomised"], g["policy"]) == key]
+    if gaps:
+        verdict = "met" if max(gaps) <= TARGET_TIME_GAP_MM else "MISSED"
+        out.append(f"- its sim-to-sim gap in time ≤ {TARGET_TIME_GAP_MM:g} mm: {verdict} (largest {max(gaps):.2f} mm).")
+    eff = summary.efficiency_time
+    if eff:
+        out.append(_efficiency_line(eff))
+    cal = summary.calibration_time
+    if cal:
+        worst_cal = max(cal["heldout_mae_mm"].values())
+        out.append(
+            f"- dynamic reduced model, held-out FE transient MAE ≤ {cal['target_mae_mm']:g} mm at every payload: "
+            f"{'met' if cal['target_met'] else 'MISSED'} (worst {worst_cal:.2f} mm)."
+        )
+    minutes = summary.wall_s / 60.0
+    if not summary.config.get("quick") and not summary.reused_stages:
+        verdict = "met" if minutes <= TARGET_PIPELINE_MIN else "MISSED"
+        out.append(f"- full pipeline ≤ {TARGET_PIPELINE_MIN:g} min on 2 cores: {verdict} ({minutes:.1f} min).")
+    return out
+
+
+def _paired_better(rows: list[dict[str, Any]]) -> bool:
+    """RRL trained in time beats the Jacobian loop on the FE in time on every trajectory and payload."""
+    jac = {
+        (r["trajectory"], r["payload_g"]): r["mae_mm"]
+        for r in rows
+        if (r["policy"], r["eval_plant"]) == ("jacobian_closed_loop", "fem_time")
+    }
+    pairs = [
+        (r["mae_mm"], jac[(r["trajectory"], r["payload_g"])])
+        for r in rows
+        if (r["train_level"], r["randomised"], r["policy"], r["eval_plant"])
+        == ("reduced_time", False, "rrl", "fem_time")
+        and (r["trajectory"], r["payload_g"]) in jac
+    ]
+    return bool(pairs) and all(a < b for a, b in pairs)
+
+
+def _efficiency_line(eff: dict[str, Any]) -> str:
+    """RRL vs RL env steps on the FE in time: the target at 5 mm, and the same comparison at 10 mm."""
+    target = paper.STEPS_RATIO
+
+    def steps(interval: list[int] | None, name: str) -> str:
+        if interval is None:
+            return f"{name} not within its {eff['budgets'][name]:,} steps"
+        return f"{name} in {interval[0]:,}–{interval[1]:,} steps"
+
+    def verdict(k: str) -> str:
+        rrl, rl, ratio = eff.get(f"rrl_steps_to_{k}"), eff.get(f"rl_steps_to_{k}"), eff.get(f"ratio_interval_{k}")
+        detail = f"({steps(rrl, 'rrl')}, {steps(rl, 'rl')})"
+        if ratio is not None:
+            word = "met" if ratio[1] <= target else "MISSED" if ratio[0] > target else "undecided"
+            return f"{word}, ratio {ratio[0]:.3f}–{ratio[1]:.3f} {detail}"
+        if rrl is not None and rl is None:
+            bound = rrl[1] / eff["budgets"]["rl"]
+            word = "met" if bound <= target else "not measurable"
+            return f"{word}: ratio below {bound:.3f}, RL needs more than its budget {detail}"
+        return f"not measurable {detail}"
+
+    line = f"- RRL reaches 5 mm on the FE in time in ≤ {target:g} of RL's env steps: {verdict('5mm')}."
+    if "rrl_steps_to_10mm" in eff:
+        line += f" At 10 mm: {verdict('10mm')}."
+    return line
+
+
+__all__ = ["TARGET_PIPELINE_MIN", "TARGET_TIME_GAP_MM", "TARGET_TIME_MAE_MM", "ladder_section", "time_targets"]
