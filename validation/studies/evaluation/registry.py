@@ -1,0 +1,81 @@
+"""Every controller by name: the one place that lists the controllers that the evaluations (static and in time), the
+fidelity ladder, the command line and the reports know.
+
+A controller is either model-based (built from the arm description and its calibrated models: nothing to train) or
+a learned policy (trained with rsl-rl PPO; it needs a policy directory). Code elsewhere refers to a controller by the
+constants below, never by a string literal, and checks a user's names with `check_controllers`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+from softarm_fem.errors import SoftarmInputError
+
+
+@dataclass(frozen=True)
+class ControllerInfo:
+    """What the framework knows of one controller, before it is built."""
+
+    name: str  # the name on the command line, in JSON rows and in reports
+    learned: bool  # True: a policy trained with rsl-rl (needs a policy directory); False: model-based
+    summary: str  # one line for tables, legends and `--help`
+
+
+IK_OPEN_LOOP = "ik_open_loop"
+JACOBIAN_CLOSED_LOOP = "jacobian_closed_loop"
+RRL = "rrl"
+RL = "rl"
+
+CONTROLLERS: dict[str, ControllerInfo] = {
+    c.name: c
+    for c in (
+        ControllerInfo(IK_OPEN_LOOP, False, "PCC inverse kinematics of the current target, open loop"),
+        ControllerInfo(JACOBIAN_CLOSED_LOOP, False, "damped-least-squares steps on the measured error (PCC Jacobian)"),
+        ControllerInfo(RRL, True, "residual RL: a PPO policy on top of the PCC IK prior"),
+        ControllerInfo(RL, True, "RL from scratch: a PPO policy from a seeded random guess"),
+    )
+}
+"""Every controller, by name, in the order of the evaluations' tables."""
+
+CONTROLLER_NAMES: tuple[str, ...] = tuple(CONTROLLERS)
+"""The controller names, in table order."""
+
+MODEL_BASED: tuple[str, ...] = tuple(n for n, c in CONTROLLERS.items() if not c.learned)
+"""The controllers that need no trained policy."""
+
+LEARNED: tuple[str, ...] = tuple(n for n, c in CONTROLLERS.items() if c.learned)
+"""The controllers that are trained policies."""
+
+
+def check_controllers(names: Iterable[str]) -> tuple[str, ...]:
+    """`names` as a tuple, each checked against the registry.
+
+    Raises:
+        SoftarmInputError: an unknown name (the message lists the valid ones), or a name given twice.
+    """
+    out = tuple(names)
+    unknown = [n for n in out if n not in CONTROLLERS]
+    if unknown:
+        raise SoftarmInputError(
+            f"unknown controller(s) {', '.join(map(repr, unknown))}; valid controllers: {', '.join(CONTROLLER_NAMES)}"
+        )
+    twice = sorted({n for n in out if out.count(n) > 1})
+    if twice:
+        raise SoftarmInputError(f"controller(s) {', '.join(twice)} named more than once")
+    return out
+
+
+__all__ = [
+    "CONTROLLERS",
+    "CONTROLLER_NAMES",
+    "IK_OPEN_LOOP",
+    "JACOBIAN_CLOSED_LOOP",
+    "LEARNED",
+    "MODEL_BASED",
+    "RL",
+    "RRL",
+    "ControllerInfo",
+    "check_controllers",
+]
