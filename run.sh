@@ -9,7 +9,7 @@ cd "$(dirname "$0")"
 
 PY=${PYTHON:-python3}
 VENV=.venv
-STAMP="$VENV/.installed-$(sha256sum pyproject.toml | cut -c1-16)"
+STAMP="$VENV/.installed-$(cat pyproject.toml constraints.txt | sha256sum | cut -c1-16)"
 
 setup() {
   if [ ! -x "$VENV/bin/python" ]; then
@@ -19,8 +19,8 @@ setup() {
   if [ ! -f "$STAMP" ]; then
     echo "[setup] installing softarm and its pinned dependencies (first run only)" >&2
     "$VENV/bin/python" -m pip install --quiet --upgrade pip
-    # torch==2.13.0 is pinned in pyproject.toml: the CPU wheel this machine carries; no multi-GB CUDA download
-    "$VENV/bin/python" -m pip install --quiet -e '.[dev]'
+    # constraints.txt holds the exact tested versions (torch 2.13.0: the CPU build, no multi-GB CUDA download)
+    "$VENV/bin/python" -m pip install --quiet -c constraints.txt -e '.[dev]'
     rm -f "$VENV"/.installed-*
     touch "$STAMP"
   fi
@@ -34,8 +34,10 @@ case "$cmd" in
     if [ $# -gt 0 ]; then
       exec "$VENV/bin/python" -m pytest "$@"
     fi
+    "$VENV/bin/ruff" check .                        # lint (configured in pyproject.toml)
+    "$VENV/bin/ruff" format --check .               # formatting
     "$VENV/bin/mypy"                                # the type checker (configured in pyproject.toml)
-    "$VENV/bin/python" -m pytest                    # fast tests (under 4 min on 2 cores)
+    "$VENV/bin/python" -m pytest                    # fast tests
     exec "$VENV/bin/python" -m pytest -m slow       # end-to-end runs: full verification, calibration, pipeline
     ;;
   help|-h|--help)
