@@ -25,6 +25,7 @@ import numpy as np
 from . import _backend as B
 from ._backend import Array
 from .chamber import chamber_lengths, chamber_lengths_and_slopes
+from .layout import length_matrix
 from .spec import CHAMBERS_PER_SEGMENT, ArmSpec
 
 PARTS = ("base_1", "arc_1", "cap_1", "connector", "base_2", "arc_2", "cap_2")
@@ -33,13 +34,6 @@ PARTS = ("base_1", "arc_1", "cap_1", "connector", "base_2", "arc_2", "cap_2")
 _SERIES_U2 = 1e-4  # below u^2 = 1e-4 the 3-term sinc series is exact to ~2e-16 (next term u^6/5040)
 _SLOPE_SERIES_U2 = 1e-2  # below u^2 = 1e-2 the 4-term series of d sinc / d u^2 is exact to ~1e-14 relative (next
 # term u^8/7983360); above, the closed form's cancellation (cos u - sinc u ~ -u^2/3) costs at most ~3e-14 relative
-
-
-def length_matrix(spec: ArmSpec, segment: int) -> np.ndarray:
-    """M (3, 3) with l = M @ (s, a, c) for module `segment`."""
-    seg = spec.segments[segment]
-    b = seg.chamber_offset
-    return np.array([[1.0, -b * np.cos(al), -b * np.sin(al)] for al in seg.chamber_angles])
 
 
 def bend_state(lengths: Array, spec: ArmSpec, segment: int) -> tuple[Array, Array, Array]:

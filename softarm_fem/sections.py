@@ -30,6 +30,7 @@ from typing import Literal
 import numpy as np
 
 from ._checks import check_choice, check_range
+from .layout import length_matrix
 from .section_constants import SectionConstants, holed_disc_constants
 from .spec import CHAMBERS_PER_SEGMENT, ArmSpec, SegmentSpec
 
@@ -220,9 +221,7 @@ def module_arc_stretch(spec: ArmSpec, segment: int, stretches: np.ndarray) -> fl
 
 @functools.lru_cache(maxsize=64)
 def _arc_length_row(spec: ArmSpec, segment: int) -> np.ndarray:
-    """First row of M^-1 (`kinematics.length_matrix`): the arc length's weights on the chamber lengths, (3,)."""
-    from .kinematics import length_matrix  # lazy: kinematics imports this module through the chamber law
-
+    """First row of M^-1 (`layout.length_matrix`): the arc length's weights on the chamber lengths, (3,)."""
     return np.linalg.inv(length_matrix(spec, segment))[0]
 
 
