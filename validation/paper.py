@@ -12,6 +12,7 @@ and in SI where they configure a computation.
 from __future__ import annotations
 
 from training.efficiency import THRESHOLDS_MM
+from validation.studies.evaluation.registry import IK_OPEN_LOOP, RL, RRL
 from validation.units import GRAM
 
 PAYLOADS_G: tuple[float, ...] = (0.0, 100.0, 200.0, 300.0)
@@ -24,17 +25,17 @@ TRAJECTORY_POINTS = 50
 """[-] points per test trajectory (circle and Viviani curve), as in the paper."""
 
 TABLE1_MM: dict[tuple[str, str], dict[int, float]] = {
-    ("circle", "rl"): {0: 5.3, 100: 3.7, 200: 3.9, 300: 5.7},
-    ("circle", "rrl"): {0: 4.8, 100: 5.1, 200: 4.8, 300: 6.3},
-    ("viviani", "rl"): {0: 5.4, 100: 6.4, 200: 6.5, 300: 6.7},
-    ("viviani", "rrl"): {0: 6.2, 100: 5.8, 200: 6.2, 300: 7.6},
-    ("circle", "ik_open_loop"): {0: 33.2, 100: 38.2, 200: 42.6, 300: 45.9},
-    ("viviani", "ik_open_loop"): {0: 52.5, 100: 57.3, 200: 61.7, 300: 65.4},
+    ("circle", RL): {0: 5.3, 100: 3.7, 200: 3.9, 300: 5.7},
+    ("circle", RRL): {0: 4.8, 100: 5.1, 200: 4.8, 300: 6.3},
+    ("viviani", RL): {0: 5.4, 100: 6.4, 200: 6.5, 300: 6.7},
+    ("viviani", RRL): {0: 6.2, 100: 5.8, 200: 6.2, 300: 7.6},
+    ("circle", IK_OPEN_LOOP): {0: 33.2, 100: 38.2, 200: 42.6, 300: 45.9},
+    ("viviani", IK_OPEN_LOOP): {0: 52.5, 100: 57.3, 200: 61.7, 300: 65.4},
 }
 """The paper's Table 1 [mm]: (trajectory, controller) -> payload [g] -> tracking MAE."""
 
 IK_MAE_MM: dict[str, dict[int, float]] = {
-    traj: rows for (traj, controller), rows in TABLE1_MM.items() if controller == "ik_open_loop"
+    traj: rows for (traj, controller), rows in TABLE1_MM.items() if controller == IK_OPEN_LOOP
 }
 """The inverse-kinematics rows of Table 1 [mm]: trajectory -> payload [g] -> MAE (the paper's Fig. 4)."""
 

@@ -19,7 +19,8 @@ docs/measurements.md), whose rows are the points as they are, in order.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Iterable
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Protocol
 
@@ -95,6 +96,55 @@ def is_target_file(name: str) -> bool:
     return name.lower().endswith(".csv")
 
 
+@dataclass(frozen=True, eq=False)
+class ResolvedTrajectory:
+    """A trajectory name resolved once: what it names and its points, passed on to everything that uses them.
+
+    Attributes:
+        name: the name as given, a built-in curve's or a target file's path (the key of rows and tables).
+        stem: the name as part of a file name: a built-in's name, a target file's stem (`lab/square.csv`: `square`).
+        points: the targets, in order: N points of a built-in curve uniformly spaced in its arc length (the end
+            point, equal to the start, left out), or a target file's rows as they are. Shape: (N, 3) [m]. Shared by
+            every user of the record: never written to.
+        from_file: a lab's target file (`load_targets`) rather than a built-in curve of `TRAJECTORIES`.
+    """
+
+    name: str
+    stem: str
+    points: np.ndarray
+    from_file: bool
+
+    def resampled(self, n: int) -> ResolvedTrajectory:
+        """The same trajectory with n points of its built-in curve; a target file's rows stay as they are."""
+        if self.from_file or len(self.points) == n:
+            return self
+        return replace(self, points=_curve_points(self.name, n))
+
+
+def resolve_trajectory(name: str, n: int = N_POINTS) -> ResolvedTrajectory:
+    """Resolve trajectory `name` once: a built-in curve's n points, or a target file read (its rows, whatever n is).
+
+    Raises:
+        SoftarmInputError: an unknown name, listing the valid ones; a target file that `load_targets` refuses,
+            naming the file, the line and the column; n < 1 for a built-in curve.
+    """
+    if is_target_file(name):
+        return ResolvedTrajectory(name, Path(name).stem, load_targets(name), from_file=True)
+    check_trajectory(name)
+    return ResolvedTrajectory(name, name, _curve_points(name, n), from_file=False)
+
+
+def resolve_trajectories(names: Iterable[str], n: int = N_POINTS) -> dict[str, ResolvedTrajectory]:
+    """Each of `names` resolved once (`resolve_trajectory`; a name given twice once), in the order given."""
+    return {name: resolve_trajectory(name, n) for name in dict.fromkeys(names)}
+
+
+def _curve_points(name: str, n: int) -> np.ndarray:
+    if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
+        raise SoftarmInputError(f"points {n!r} of trajectory '{name}' must be an integer >= 1")
+    return TRAJECTORIES[name](n=int(n))
+
+
 def check_trajectory(name: str) -> None:
     """Refuse a trajectory that is neither a built-in curve nor a readable target file, before any work.
 
@@ -112,12 +162,9 @@ def check_trajectory(name: str) -> None:
 
 
 def trajectory(name: str, n: int = N_POINTS) -> np.ndarray:
-    """Points [m] of trajectory `name`: n points (n, 3) of a built-in curve; a target file's rows (K, 3) as they
-    are, in order, whatever n is (n applies to the built-in curves only). A clear error lists the valid names."""
-    if is_target_file(name):
-        return load_targets(name)
-    check_trajectory(name)
-    return TRAJECTORIES[name](n=n)
+    """Points [m] of trajectory `name` (`resolve_trajectory(name, n).points`): n points (n, 3) of a built-in curve;
+    a target file's rows (K, 3) as they are, in order, whatever n is. A clear error lists the valid names."""
+    return resolve_trajectory(name, n).points
 
 
 def trajectory_stem(name: str) -> str:

@@ -51,7 +51,15 @@ def one_line_error(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
 @pytest.mark.parametrize(
     ("flags", "expected"),
     [
-        (["--controllers", "pid"], "--controllers: unknown 'pid'; valid: ik_open_loop, jacobian_closed_loop, rrl, rl"),
+        (
+            ["--controllers", "pid,rl"],
+            "--controllers: unknown controller 'pid'; valid controllers: ik_open_loop, jacobian_closed_loop, rrl, rl",
+        ),
+        (
+            ["--controllers", "rl,ik_open_loop,rl"],
+            "--controllers: controller 'rl' named more than once; valid controllers: ik_open_loop, jacobian_closed",
+        ),
+        (["--controllers", ","], "--controllers: ',' is empty; valid controllers: ik_open_loop, jacobian_closed_loop"),
         (["--controllers", "rrl"], "controller 'rrl' needs its policy: pass --policy DIR of an RRL policy"),
         (["--time-budget", "-1"], "argument --time-budget: -1 s must be a finite number > 0 s"),
         (["--time-budget", "nan"], "argument --time-budget: nan s must be a finite number > 0 s"),
@@ -90,16 +98,17 @@ def policy_in_time(tmp_path_factory):
     from fidelity_levels.reduced import ReducedModel
     from fidelity_levels.reduced_time import ModalLaw, ReducedTimeModel
     from softarm_fem.spec import default_arm
-    from training.config import EnvConfig, ModelConfig, TrainConfig
+    from tests.factories import tiny_train_config
+    from training.config import ModelConfig
     from training.runner import train
 
     spec = default_arm()
     law = ModalLaw(float(spec.pressure_bounds[1].max()), 1)
     with torch.no_grad():
         law.eig[:, 0] = torch.tensor([math.log(1.2), math.log(1.4)], dtype=torch.float64)
-    env = EnvConfig(num_envs=32, episode_length=8, task_pool_size=64, task_pool_refresh=8, control_period=0.1)
-    cfg = TrainConfig(env=env, actor=ModelConfig(hidden_dims=(16,)), critic=ModelConfig(hidden_dims=(16,)),
-                      total_env_steps=32 * 24 * 2, eval_interval=2, eval_targets_per_payload=2)  # fmt: skip
+    env = {"num_envs": 32, "episode_length": 8, "task_pool_size": 64, "task_pool_refresh": 8, "control_period": 0.1}
+    cfg = tiny_train_config(env=env, actor=ModelConfig(hidden_dims=(16,)), critic=ModelConfig(hidden_dims=(16,)),
+                            total_env_steps=32 * 24 * 2, eval_interval=2, eval_targets_per_payload=2)  # fmt: skip
     out = tmp_path_factory.mktemp("rrl-time")
     train(ReducedTimeModel(ReducedModel(spec), law), dataclasses.replace(cfg, seed=1), out)
     return out
@@ -118,3 +127,16 @@ def test_without_rates_a_policy_trained_in_time_runs_at_its_own(policy_in_time, 
     assert "control at their own rate (10 Hz)" in capsys.readouterr().out
     rows = json.loads((tmp_path / "t.json").read_text())["rows"]
     assert {(r["controller"], r["control_hz"]) for r in rows} == {("rrl", 10.0)}
+
+
+def test_the_controllers_help_describes_every_controller_in_time(capsys, monkeypatch):
+    from validation.studies.evaluation.in_time.controllers import TIME_CONTROLLERS
+    from validation.studies.evaluation.registry import CONTROLLERS
+
+    monkeypatch.setenv("COLUMNS", "1000")  # one line per option: no wrap inside a summary
+    with pytest.raises(SystemExit) as info:
+        main(["evaluate", "--help"])
+    assert info.value.code == 0
+    text = capsys.readouterr().out
+    for name in TIME_CONTROLLERS:
+        assert f"{name}: {CONTROLLERS[name].summary}" in text

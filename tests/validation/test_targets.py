@@ -29,6 +29,7 @@ from validation.trajectories import (
     circle,
     closed_polyline_length,
     is_target_file,
+    resolve_trajectory,
     trajectory,
     trajectory_stem,
 )
@@ -57,6 +58,38 @@ def test_a_target_file_is_its_rows_whatever_the_point_count(square):
     assert trajectory_stem(square) == "square" and trajectory_stem("viviani") == "viviani"
 
 
+def test_a_resolved_target_file_is_its_rows_read_once(square, monkeypatch):
+    import validation.trajectories as trajectories
+
+    reads: list[str] = []
+    real = trajectories.load_targets
+    monkeypatch.setattr(trajectories, "load_targets", lambda path: reads.append(str(path)) or real(path))
+    rec = resolve_trajectory(square, 3)
+    assert reads == [square]
+    assert (rec.name, rec.stem, rec.from_file) == (square, "square", True)
+    np.testing.assert_array_equal(rec.points, real(square))  # the same numbers as the file read directly
+    np.testing.assert_array_equal(rec.points, trajectory(square, 3))
+    assert rec.resampled(1000) is rec  # a file's rows whatever the point count
+
+
+def test_an_evaluation_in_time_reads_each_target_file_once(square, monkeypatch):
+    import validation.trajectories as trajectories
+
+    reads: list[str] = []
+    real = trajectories.load_targets
+    monkeypatch.setattr(trajectories, "load_targets", lambda path: reads.append(str(path)) or real(path))
+    config = TimeEvaluationConfig(
+        trajectories=("circle", square), payloads=(0.1,), controllers=("ik_open_loop",), plants=("fem_static",),
+        control_hz=(10.0, 5.0), budget_trajectories=(square,),
+    )  # fmt: skip
+    episodes = plan_episodes(default_arm(), {}, config)  # the points and the moving task, the budget: no FE work
+    config_dict(config, default_arm())
+    assert reads == [square]
+    assert {(e.task, e.trajectory) for e in episodes} == {
+        (t, n) for t in ("points", "moving") for n in ("circle", square)
+    }
+
+
 def test_check_trajectory_refuses_an_unknown_name_and_a_malformed_file(tmp_path):
     with pytest.raises(SoftarmInputError, match="unknown trajectory 'square'; valid trajectories: circle, viviani, or"):
         check_trajectory("square")
@@ -74,7 +107,7 @@ def test_check_trajectory_refuses_an_unknown_name_and_a_malformed_file(tmp_path)
 def test_a_files_moving_target_runs_along_its_closed_polyline(square):
     # 320 mm around from (40, 40): phase 1/8 is 40 mm along the first edge, its middle; 0.9 is 288 mm, 48 mm up the
     # closing edge from (40, -40) back to the start
-    got = moving_targets(square, np.array([0.0, 0.125, 0.375, 0.625, 0.9, 1.0, -0.875]))
+    got = moving_targets(resolve_trajectory(square), np.array([0.0, 0.125, 0.375, 0.625, 0.9, 1.0, -0.875]))
     expected_mm = [[40, 40, -360], [0, 40, -360], [-40, 0, -360], [0, -40, -360], [40, 8, -360], [40, 40, -360],
                    [0, 40, -360]]  # fmt: skip
     np.testing.assert_allclose(got, np.array(expected_mm) * 1e-3, rtol=0, atol=1e-15)
@@ -87,7 +120,7 @@ def test_builtin_moving_targets_are_linear_between_the_fine_points():
         s = np.mod(phase, 1.0) * FINE_POINTS
         i = np.floor(s).astype(int)
         direct = pts[i] + (s - i)[:, None] * (pts[(i + 1) % FINE_POINTS] - pts[i])
-        np.testing.assert_allclose(moving_targets(name, phase), direct, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(moving_targets(resolve_trajectory(name), phase), direct, rtol=0, atol=1e-15)
 
 
 def test_a_files_lap_time_is_its_length_at_the_circles_speed(square):
@@ -116,7 +149,9 @@ def test_a_file_of_one_point_has_no_lap_time_of_its_own(tmp_path):
     TimeEvaluationConfig(trajectories=(one,), tasks=("points",))  # a fixed target needs no lap
     held = TimeEvaluationConfig(trajectories=(one,), lap_times=((one, 2.0),))
     assert held.lap_time(one) == 2.0
-    np.testing.assert_allclose(moving_targets(one, np.array([0.0, 0.5])), SQUARE_MM[[0, 0]] * 1e-3, rtol=1e-15)
+    np.testing.assert_allclose(
+        moving_targets(resolve_trajectory(one), np.array([0.0, 0.5])), SQUARE_MM[[0, 0]] * 1e-3, rtol=1e-15
+    )
 
 
 def tasks(argv: list[str]) -> tuple[str, ...]:

@@ -17,7 +17,7 @@ from validation.cli._common import SoftarmParser, positive_int
 
 COMMAND_MODULES = [
     "info", "ik", "workspace", "verify", "validate", "calibrate", "measure", "identify", "train", "evaluate",
-    "pipeline", "bench",
+    "pipeline", "results", "bench",
 ]  # fmt: skip
 """Subcommand modules of `validation.cli`, in the order `softarm --help` lists them. A module defines
 `register(subparsers)` and may define `interrupted(args) -> str`: where an interrupted run stopped and how to go on."""
@@ -70,3 +70,6 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 if __name__ == "__main__":
     sys.exit(main())
+
+
+__all__ = ["COMMAND_MODULES", "build_parser", "main"]

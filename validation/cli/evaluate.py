@@ -6,8 +6,11 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import time
+from collections.abc import Iterable, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
+
+from rich.console import Console
 
 from softarm_fem.errors import SoftarmInputError
 from softarm_fem.provenance import package_versions, write_json
@@ -29,17 +32,21 @@ from validation.cli._common import (
 from validation.studies.evaluation.in_time.episodes import TIME_PLANTS, TIME_TASKS
 from validation.studies.evaluation.in_time.run import DEFAULT_SPEED, MAX_CONTROL_HZ, TimeEvaluationConfig
 from validation.studies.evaluation.policies import load_policies
+from validation.studies.evaluation.registry import IK_OPEN_LOOP, RL, RRL, check_controllers, controller_help
 from validation.studies.evaluation.static.run import (
-    CONTROLLERS,
     PLANTS,
+    TABLE1_CONTROLLERS,
     EvaluationConfig,
     EvaluationReport,
     evaluate_controllers,
 )
-from validation.trajectories import trajectory_stem
 
 if TYPE_CHECKING:
+    from training.policy import TrainedPolicy
     from validation.studies.evaluation.in_time.results import TimeReport
+
+PAPER_COLUMNS = (RL, RRL, IK_OPEN_LOOP)
+"""The controllers of the paper's Table 1 printed beside ours, in its column order."""
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -117,7 +124,8 @@ def run(args: argparse.Namespace) -> int:
         from validation.studies.evaluation.static.figures import plot_policy_tracking
 
         for traj in config.trajectories:
-            path = plot_policy_tracking(report, traj, Path(args.plots) / f"tracking_{trajectory_stem(traj)}.png")
+            stem = config.resolved[traj].stem
+            path = plot_policy_tracking(report, traj, Path(args.plots) / f"tracking_{stem}.png")
             out.print(f"wrote {path}")
     if args.json:
         write_json(
@@ -127,7 +135,7 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _trained_on(policy) -> dict:
+def _trained_on(policy: TrainedPolicy) -> dict[str, Any]:
     """Where a policy came from: its directory, training level and the artifact behind that level."""
     return {
         "directory": str(policy.directory),
@@ -136,11 +144,11 @@ def _trained_on(policy) -> dict:
     }
 
 
-def print_table1(report: EvaluationReport, out) -> None:
+def print_table1(report: EvaluationReport, out: Console) -> None:
     """Table 1 shaped like the paper's: MAE [mm] per payload, one column per trajectory x controller x plant."""
     trajs = list(dict.fromkeys(r.trajectory for r in report.rows))
     plants = list(dict.fromkeys(r.plant for r in report.rows))
-    controllers = [c for c in CONTROLLERS if any(r.controller == c for r in report.rows)]
+    controllers = [c for c in TABLE1_CONTROLLERS if any(r.controller == c for r in report.rows)]
     for traj in trajs:
         cols = ["payload [g]"] + [f"{c} on {p}" for c in controllers for p in plants] + ["paper RL / RRL / IK"]
         tab = table(f"{traj}: tracking MAE [mm] (max in brackets)", cols)
@@ -153,8 +161,7 @@ def print_table1(report: EvaluationReport, out) -> None:
                     )
                     cells.append(f"{r.mae_mm:.2f} ({r.max_mm:.1f})")
             published = " / ".join(
-                f"{paper.TABLE1_MM.get((traj, c), {}).get(int(round(g)), float('nan')):.1f}"
-                for c in ("rl", "rrl", "ik_open_loop")
+                f"{paper.TABLE1_MM.get((traj, c), {}).get(int(round(g)), float('nan')):.1f}" for c in PAPER_COLUMNS
             )
             tab.add_row(f"{g:g}", *cells, published)
         out.print(tab)
@@ -185,7 +192,7 @@ TIME_ONLY = (
 
 def add_time_options(p: argparse.ArgumentParser) -> None:
     """The options of `softarm evaluate --time` (docs/evaluation_in_time.md)."""
-    from validation.studies.evaluation.in_time.controllers import TIME_CONTROLLERS
+    from validation.studies.evaluation.in_time.controllers import BASELINES, TIME_CONTROLLERS
 
     d = TimeEvaluationConfig()
     g = p.add_argument_group("evaluation in time (--time)")
@@ -198,8 +205,8 @@ def add_time_options(p: argparse.ArgumentParser) -> None:
     g.add_argument(
         "--controllers",
         default=None,
-        help=f"comma-separated among {', '.join(TIME_CONTROLLERS)} (default: ik_open_loop, jacobian_closed_loop "
-        "and each --policy)",
+        help=f"comma-separated among {', '.join(TIME_CONTROLLERS)} (default: {', '.join(BASELINES)} and each "
+        f"--policy). {controller_help(TIME_CONTROLLERS)}",
     )
     g.add_argument("--tasks", default=None, help=f"comma-separated among {', '.join(TIME_TASKS)} (default both)")
     g.add_argument(
@@ -241,8 +248,10 @@ def add_time_options(p: argparse.ArgumentParser) -> None:
     add_executor_options(g)
 
 
-def time_config_from_args(args: argparse.Namespace) -> TimeEvaluationConfig:
-    """The `TimeEvaluationConfig` of the command line (each flag checked, naming the flag)."""
+def time_config_from_args(args: argparse.Namespace, policy_periods: Iterable[float] = ()) -> TimeEvaluationConfig:
+    """The `TimeEvaluationConfig` of the command line (each flag checked, naming the flag); without --control-hz,
+    the rates of `policy_periods` [s], the control periods of the policies trained in time, if any (such a policy
+    runs at its own rate only)."""
     from validation.studies.evaluation.in_time.controllers import TIME_CONTROLLERS
     from validation.units import GRAM
 
@@ -254,7 +263,7 @@ def time_config_from_args(args: argparse.Namespace) -> TimeEvaluationConfig:
     if args.plants is not None:
         kw["plants"] = parse_names(args.plants, "--plants", TIME_PLANTS)
     if args.controllers is not None:
-        kw["controllers"] = parse_names(args.controllers, "--controllers", TIME_CONTROLLERS)
+        kw["controllers"] = parse_controllers(args.controllers, TIME_CONTROLLERS)
     if args.tasks is not None:
         kw["tasks"] = parse_names(args.tasks, "--tasks", TIME_TASKS)
     if args.control_hz is not None:
@@ -263,6 +272,8 @@ def time_config_from_args(args: argparse.Namespace) -> TimeEvaluationConfig:
             if not 0.0 < hz <= MAX_CONTROL_HZ:
                 raise SoftarmInputError(f"--control-hz {hz:g} Hz is outside (0, {MAX_CONTROL_HZ:g}] Hz")
         kw["control_hz"] = tuple(rates)
+    elif periods := set(policy_periods):
+        kw["control_hz"] = tuple(sorted(1.0 / p for p in periods))
     if args.points is not None:
         kw["points"] = args.points
     if args.time_budget is not None:
@@ -279,6 +290,18 @@ def time_config_from_args(args: argparse.Namespace) -> TimeEvaluationConfig:
 
         check_scheduler(args.scheduler)
     return dataclasses.replace(d, **kw)
+
+
+def parse_controllers(text: str, valid: Sequence[str]) -> tuple[str, ...]:
+    """'a,b' into controller names (at least one), each checked against the registry and `valid`
+    (`check_controllers`: an unknown or repeated name is refused in one line listing the valid ones)."""
+    names = tuple(s.strip() for s in text.split(",") if s.strip())
+    try:
+        if not names:
+            raise SoftarmInputError(f"{text!r} is empty; valid controllers: {', '.join(valid)}")
+        return check_controllers(names, valid)
+    except SoftarmInputError as exc:
+        raise SoftarmInputError(f"--controllers: {exc}") from None
 
 
 def parse_lap_times(
@@ -306,12 +329,11 @@ def run_time(args: argparse.Namespace) -> int:
     from validation.studies.evaluation.in_time.run import config_dict, evaluate_in_time, plan_episodes
 
     spec = arm_from_args(args)
-    config = time_config_from_args(args)
     policies = load_policies(args.policy, spec)
+    periods = {t for pol in policies.values() if (t := pol.config.env.control_period) is not None}
+    config = time_config_from_args(args, periods)
     out = console()
-    periods = {p.config.env.control_period for p in policies.values()} - {None}
     if args.control_hz is None and periods:  # a policy trained in time runs at its own rate only
-        config = dataclasses.replace(config, control_hz=tuple(sorted(1.0 / p for p in periods)))
         out.print(
             f"policies trained in time: control at their own rate ({', '.join(f'{1 / p:g}' for p in periods)} Hz)"
         )
@@ -338,7 +360,7 @@ def run_time(args: argparse.Namespace) -> int:
         folder = Path(args.plots)
         if "moving" in config.tasks:
             for traj in config.trajectories:
-                path = folder / f"time_tracking_{trajectory_stem(traj)}.png"
+                path = folder / f"time_tracking_{config.resolved[traj].stem}.png"
                 out.print(f"wrote {plot_time_tracking(report, path, traj)}")
         if "points" in config.tasks:
             out.print(f"wrote {plot_time_convergence(report, folder / 'time_convergence.png')}")
@@ -356,7 +378,7 @@ def run_time(args: argparse.Namespace) -> int:
     return 1 if report.failures else 0
 
 
-def print_time_tables(report: TimeReport, out) -> None:
+def print_time_tables(report: TimeReport, out: Console) -> None:
     """The tables of `validation.studies.evaluation.in_time.figures.time_tables`, with rich."""
     from validation.studies.evaluation.in_time.figures import time_tables
 

@@ -7,8 +7,10 @@ import time
 from pathlib import Path
 
 import numpy as np
+from rich.console import Console
 
 from softarm_fem.provenance import package_versions, write_json
+from softarm_fem.spec import ArmSpec
 from validation import paper
 from validation.cli._common import (
     add_arm_option,
@@ -20,9 +22,11 @@ from validation.cli._common import (
     table,
     tasks_from_args,
 )
+from validation.studies.evaluation.registry import IK_OPEN_LOOP
 from validation.studies.fidelity.run import (
     LEVELS,
     ValidationConfig,
+    ValidationReport,
     make_levels,
     run_validation,
 )
@@ -72,7 +76,7 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def print_report(report, out) -> None:
+def print_report(report: ValidationReport, out: Console) -> None:
     """The validation table shaped like the paper's IK rows, then the error budget."""
     trajs = list(dict.fromkeys(r.trajectory for r in report.rows))
     cols = ["level", "metric", "payload [g]"] + [f"{t} MAE / max [mm]" for t in trajs] + ["paper IK [mm]"]
@@ -88,7 +92,7 @@ def print_report(report, out) -> None:
             " / ".join(
                 f"{paper.IK_MAE_MM[t].get(int(round(g)), float('nan')):.1f}" for t in trajs if t in paper.IK_MAE_MM
             )
-            if metric == "ik_open_loop"
+            if metric == IK_OPEN_LOOP
             else ""
         )
         tab.add_row(level, metric, f"{g:g}", *cells, published)
@@ -106,7 +110,7 @@ def print_report(report, out) -> None:
         out.print(btab)
 
 
-def _backbone_figure(spec, path: Path) -> Path:
+def _backbone_figure(spec: ArmSpec, path: Path) -> Path:
     from fidelity_levels import PCCModel
     from validation.studies.fidelity.figures import plot_backbones
     from validation.trajectories import representative_targets

@@ -4,11 +4,16 @@ fidelity ladder, the command line and the reports know.
 A controller is either model-based (built from the arm description and its calibrated models: nothing to train) or
 a learned policy (trained with rsl-rl PPO; it needs a policy directory). Code elsewhere refers to a controller by the
 constants below, never by a string literal, and checks a user's names with `check_controllers`.
+
+Adding a controller is its entry here and its builder in each evaluation that runs it: in time
+`validation.studies.evaluation.in_time.controllers.BUILDERS`, statically (optional)
+`validation.studies.evaluation.static.controllers.STATIC_BASELINES`. Tables list the controllers in registry order
+unless a study keeps its own (the paper's Table 1 columns, the ladder's rows).
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 from softarm_fem.errors import SoftarmInputError
@@ -49,22 +54,36 @@ LEARNED: tuple[str, ...] = tuple(n for n, c in CONTROLLERS.items() if c.learned)
 """The controllers that are trained policies."""
 
 
-def check_controllers(names: Iterable[str]) -> tuple[str, ...]:
-    """`names` as a tuple, each checked against the registry.
+def check_controllers(names: Iterable[str], valid: Sequence[str] = CONTROLLER_NAMES) -> tuple[str, ...]:
+    """`names` as a tuple, each checked against the registry and against `valid`, the controllers an evaluation can
+    run (default: every controller).
 
     Raises:
-        SoftarmInputError: an unknown name (the message lists the valid ones), or a name given twice.
+        SoftarmInputError: a name that is not a controller, one that this evaluation cannot run, or a name given
+            twice; the message lists the valid ones.
     """
     out = tuple(names)
+    choices = f"valid controllers: {', '.join(valid)}"
     unknown = [n for n in out if n not in CONTROLLERS]
     if unknown:
-        raise SoftarmInputError(
-            f"unknown controller(s) {', '.join(map(repr, unknown))}; valid controllers: {', '.join(CONTROLLER_NAMES)}"
-        )
-    twice = sorted({n for n in out if out.count(n) > 1})
+        raise SoftarmInputError(f"unknown {_controllers(unknown)}; {choices}")
+    elsewhere = [n for n in out if n not in valid]
+    if elsewhere:
+        raise SoftarmInputError(f"{_controllers(elsewhere)} cannot run in this evaluation; {choices}")
+    twice = list(dict.fromkeys(n for n in out if out.count(n) > 1))
     if twice:
-        raise SoftarmInputError(f"controller(s) {', '.join(twice)} named more than once")
+        raise SoftarmInputError(f"{_controllers(twice)} named more than once; {choices}")
     return out
+
+
+def _controllers(names: Sequence[str]) -> str:
+    """The names as a phrase: controller 'a', or controllers 'a', 'b'."""
+    return f"controller{'s' if len(names) > 1 else ''} {', '.join(map(repr, names))}"
+
+
+def controller_help(names: Iterable[str]) -> str:
+    """One `--help` sentence on `names`: each name with its summary, in the order given."""
+    return "; ".join(f"{n}: {CONTROLLERS[n].summary}" for n in names)
 
 
 __all__ = [
@@ -78,4 +97,5 @@ __all__ = [
     "RRL",
     "ControllerInfo",
     "check_controllers",
+    "controller_help",
 ]

@@ -13,11 +13,12 @@ from fidelity_levels.fem import FEModel, FESettings
 from softarm_fem import ArmSpec
 from validation.paper import PAYLOADS_KG
 from validation.plots import pyplot, save_figure, tracking_grid
+from validation.studies.evaluation.registry import IK_OPEN_LOOP
 from validation.studies.fidelity.run import PAPER_IK_MAE_MM, ValidationReport
 from validation.units import to_g, to_mm
 
 
-def plot_mae_vs_payload(report: ValidationReport, path: str | Path, metric: str = "ik_open_loop") -> Path:
+def plot_mae_vs_payload(report: ValidationReport, path: str | Path, metric: str = IK_OPEN_LOOP) -> Path:
     """MAE vs payload per trajectory and level, with the paper's IK values (like the paper's Fig. 4)."""
     plt = pyplot()
     trajs = sorted({r.trajectory for r in report.rows})
@@ -36,7 +37,7 @@ def plot_mae_vs_payload(report: ValidationReport, path: str | Path, metric: str 
                 label=f"{level} (ours, on FE)",
             )
         paper = PAPER_IK_MAE_MM.get(traj)
-        if paper and metric == "ik_open_loop":
+        if paper and metric == IK_OPEN_LOOP:
             ax.plot(list(paper), list(paper.values()), "k--s", mfc="none", label="paper, IK")
         ax.set_title(f"{traj}: {metric.replace('_', ' ')}")
         ax.set_xlabel("payload [g]")

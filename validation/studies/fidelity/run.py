@@ -15,17 +15,19 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import Any, cast
 
 import numpy as np
 
-from fidelity_levels import FidelityLevel, PCCModel, level_inverse, make_level
+from fidelity_levels import FidelityLevel, PCCModel, StaticLevelName, level_inverse, make_level
 from fidelity_levels.fem import FEModel, FESettings
 from softarm_fem import ArmSpec
 from softarm_fem.errors import SoftarmInputError
 from validation.paper import IK_MAE_MM, PAYLOADS_KG, TRAJECTORY_POINTS
-from validation.trajectories import check_trajectory, trajectory
+from validation.studies.evaluation.registry import IK_OPEN_LOOP
+from validation.trajectories import ResolvedTrajectory, resolve_trajectories
 from validation.units import GRAM, to_g, to_mm
 
 LEVELS = ("pcc", "reduced")
@@ -55,8 +57,7 @@ class ValidationConfig:
     fe_settings: FESettings = field(default_factory=FESettings)
 
     def __post_init__(self) -> None:
-        for name in self.trajectories:
-            check_trajectory(name)
+        _ = self.resolved  # every trajectory checked (each target file read) on construction, and kept
         for m in self.payloads:
             if not (np.isfinite(m) and 0.0 <= m <= self.fe_settings.max_payload):
                 raise SoftarmInputError(
@@ -64,6 +65,11 @@ class ValidationConfig:
                 )
         if not self.trajectories or not self.payloads:
             raise SoftarmInputError("at least one trajectory and one payload are needed")
+
+    @cached_property
+    def resolved(self) -> dict[str, ResolvedTrajectory]:
+        """Each trajectory resolved once, at `points` points (a target file read once): name -> record."""
+        return resolve_trajectories(self.trajectories, self.points)
 
 
 @dataclass(frozen=True)
@@ -73,7 +79,7 @@ class ErrorRow:
     level: str
     trajectory: str
     payload_g: float
-    metric: str  # "forward" or "ik_open_loop"
+    metric: str  # "forward", or the open-loop IK of the level (the registry name IK_OPEN_LOOP)
     mae_mm: float
     max_mm: float
     n: int  # [-] points that entered the statistics (FE solves that converged)
@@ -129,7 +135,7 @@ def make_levels(names: Iterable[str], spec: ArmSpec, reduced_artifact: str | Pat
     for name in names:
         if name not in LEVELS:
             raise SoftarmInputError(f"unknown level '{name}'; valid levels: {', '.join(LEVELS)}")
-    return [make_level(name, spec, reduced_artifact) for name in names]
+    return [make_level(cast(StaticLevelName, name), spec, reduced_artifact) for name in names]  # checked above
 
 
 def _errors(tips: np.ndarray, reference: np.ndarray) -> np.ndarray:
@@ -197,7 +203,7 @@ def run_validation(
     budget: list[BudgetRow] = []
     points: dict[tuple[str, str, float], dict[str, np.ndarray]] = {}
     for traj in config.trajectories:
-        targets = trajectory(traj, config.points)
+        targets = config.resolved[traj].points
         n = len(targets)
         pcc_ik = pcc.inverse(targets, np.zeros(n))
         if not pcc_ik.success.all():
@@ -217,7 +223,7 @@ def run_validation(
                 else:
                     ik = level_inverse(lvl, targets, mm)
                 fe_tip = fe.tips(ik.pressures, m)
-                rows.append(_row(lvl.name, traj, m, "ik_open_loop", _errors(fe_tip, targets)))
+                rows.append(_row(lvl.name, traj, m, IK_OPEN_LOOP, _errors(fe_tip, targets)))
                 points[(lvl.name, traj, m)] = {
                     "targets": targets,
                     "pressures": ik.pressures,

@@ -20,14 +20,19 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
 
 from softarm_fem.errors import SoftarmInputError
 from softarm_fem.fe_settings import FESettings
+from softarm_fem.spec import ArmSpec
 from training.checkpoint import checkpoint_env_steps
+
+if TYPE_CHECKING:
+    from training.mdp import Tasks
+    from training.policy import TrainedPolicy
 
 DEFAULT_THRESHOLD_MM = 5.0  # [mm] the precision whose env steps are measured
 
@@ -134,7 +139,7 @@ class _NoStaticMap:
         raise RuntimeError("the FE loop in time has no static forward map (fixed targets only)")
 
 
-def trained_period(policy: Any) -> float:
+def trained_period(policy: TrainedPolicy) -> float:
     """The control period [s] the policy was trained at.
 
     Raises:
@@ -150,10 +155,10 @@ def trained_period(policy: Any) -> float:
 
 
 def fe_time_mae(
-    policy: Any,
-    actor_state: dict[str, Any],
-    spec: Any,
-    tasks: Any,
+    policy: TrainedPolicy,
+    actor_state: dict[str, torch.Tensor],
+    spec: ArmSpec,
+    tasks: Tasks,
     steps: int | None = None,
     fe_settings: FESettings | None = None,
     seed: int = 0,
@@ -226,7 +231,7 @@ def _iteration(path: Path) -> int:
 
 def time_crossing(
     directory: str | Path,
-    spec: Any,
+    spec: ArmSpec,
     threshold_mm: float = DEFAULT_THRESHOLD_MM,
     targets_per_payload: int = 2,
     fe_settings: FESettings | None = None,
@@ -241,7 +246,7 @@ def time_crossing(
 
 def time_crossings(
     directory: str | Path,
-    spec: Any,
+    spec: ArmSpec,
     thresholds_mm: Sequence[float] = (DEFAULT_THRESHOLD_MM,),
     targets_per_payload: int = 2,
     fe_settings: FESettings | None = None,

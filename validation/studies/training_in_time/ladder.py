@@ -16,24 +16,30 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
 
-from fidelity_levels import PCCModel
+from fidelity_levels import PCCModel, TorchLevel
 from softarm_fem import ArmSpec
 from training.mdp import ReachMDP, TimeObservation, torch_plant
 from validation.studies.evaluation.in_time.episodes import plant_effects
 from validation.studies.evaluation.in_time.run import TimeEvaluationConfig, moving_targets
+from validation.studies.evaluation.registry import IK_OPEN_LOOP, JACOBIAN_CLOSED_LOOP, MODEL_BASED, RL, RRL
 from validation.units import to_g, to_mm
+
+if TYPE_CHECKING:
+    from fidelity_levels.reduced_time import ReducedTimeModel
+    from training.policy import TrainedPolicy
 
 TRAIN_LEVELS = ("pcc", "reduced", "reduced_time")
 """Training levels of the ladder (`train_level`)."""
 EVAL_PLANTS = ("fem_static", "fem_time")
 """Evaluation plants of the ladder (`eval_plant`)."""
-LADDER_POLICIES = ("rrl", "rl", "jacobian_closed_loop", "ik_open_loop")
-"""The controllers of the ladder (`policy`); the last two are built on the PCC model and trained on nothing."""
+LADDER_POLICIES = (RRL, RL, JACOBIAN_CLOSED_LOOP, IK_OPEN_LOOP)
+"""The controllers of the ladder (`policy`), in the ladder's own order: the learned ones first, then the model-based
+ones, built on the PCC model and trained on nothing."""
 
 
 @dataclass(frozen=True)
@@ -88,7 +94,7 @@ def ladder_rows(
             continue
         if r["plant"] not in EVAL_PLANTS or r["effects"] != plant_effects(r["plant"]).label:
             continue
-        level = None if r["controller"] in ("jacobian_closed_loop", "ik_open_loop") else train_level
+        level = None if r["controller"] in MODEL_BASED else train_level
         out.append(
             LadderRow(level, randomised and level is not None, r["controller"], r["plant"], r["trajectory"],
                       float(r["payload_g"]), float(r["mae_mm"]))
@@ -98,61 +104,68 @@ def ladder_rows(
 
 @torch.inference_mode()
 def training_level_mae(
-    policy: Any, level: Any, spec: ArmSpec, config: TimeEvaluationConfig, seed: int = 0
+    policy: TrainedPolicy,
+    level: TorchLevel | ReducedTimeModel,
+    spec: ArmSpec,
+    config: TimeEvaluationConfig,
+    seed: int = 0,
 ) -> dict[tuple[str, float], float]:
     """MAE [mm] of `policy` on its own training level on the ladder's moving targets, per (trajectory, payload [g]).
 
     The loop is the FE evaluation's (`validation.studies.evaluation.in_time.episodes`): from rest at the PCC IK
-    pressures of the first target (RL too), one decision per control period from the measured tip, the error of the true
-    tip at each
-    instant against that instant's target, averaged over the lap. A static level (``pcc``, ``reduced``) is at a new
-    equilibrium after every period; a level in time (``reduced_time``) is stepped with its dynamics and sensor.
+    pressures of the first target (RL too), one decision per control period from the measured tip, the error of the
+    true tip at each instant against that instant's target, averaged over the lap. A static level (``pcc``,
+    ``reduced``) is at a new equilibrium after every period; a level in time (``reduced_time``) is stepped with its
+    dynamics and sensor.
 
     Args:
-        policy: a `training.policy.TrainedPolicy`.
-        level: the level it was trained on (a torch level, or a `ReducedTimeModel`).
+        policy: the trained policy.
+        level: the level it was trained on: a static torch level, or the reduced model in time (its static map
+            builds the MDP; its true tip after a reset scores the start).
         spec: the arm.
         config: the ladder's time evaluation (`ladder_config`): its trajectories, payloads and lap times.
         seed: seed of the sensor noise of a level in time.
     """
     hz = 1.0 / spec.control.period
-    in_time = hasattr(level, "step") and hasattr(level, "control_period")
-    mdp = policy.mdp(level.static if in_time else level, spec, control_period=spec.control.period)
+    static, stepped = (level, None) if isinstance(level, TorchLevel) else (level.static, level)
+    mdp = policy.mdp(static, spec, control_period=spec.control.period)
     pcc = PCCModel(spec)
     payloads = torch.as_tensor(config.payloads, dtype=mdp.dtype)
     b = len(config.payloads)
     out: dict[tuple[str, float], float] = {}
     for traj in config.trajectories:
-        n = max(1, round(config.lap_time(traj) * hz))
-        targets_np = moving_targets(traj, np.arange(n + 1) / hz / config.lap_time(traj))
+        lap = config.lap_time(traj)
+        n = max(1, round(lap * hz))
+        targets_np = moving_targets(config.resolved[traj], np.arange(n + 1) / hz / lap)
         # every controller starts at rest at the first target's PCC IK pressures, as in the FE evaluation
         start = torch.as_tensor(pcc.inverse(targets_np[:1], np.zeros(1)).pressures, dtype=mdp.dtype).expand(b, 6)
         targets = torch.as_tensor(targets_np, dtype=mdp.dtype)
-        errors = _track(policy, mdp, level, in_time, targets, payloads, start.contiguous(), seed)
+        errors = _track(policy, mdp, static, stepped, targets, payloads, start.contiguous(), seed)
         for j, m in enumerate(config.payloads):
             out[(traj, float(to_g(m)))] = float(to_mm(errors[1:, j].mean()))
     return out
 
 
 def _track(
-    policy: Any,
+    policy: TrainedPolicy,
     mdp: ReachMDP,
-    level: Any,
-    in_time: bool,
+    static: TorchLevel,
+    stepped: ReducedTimeModel | None,
     targets: torch.Tensor,
     payloads: torch.Tensor,
     start: torch.Tensor,
     seed: int,
 ) -> torch.Tensor:
-    """True-tip errors (N + 1, B) [m] of the moving targets (N + 1, 3) for a batch of payloads (B,)."""
+    """True-tip errors (N + 1, B) [m] of the moving targets (N + 1, 3) for a batch of payloads (B,): on `stepped`,
+    a level in time, or (None) at `static`'s equilibrium after every period."""
     b = payloads.shape[0]
     p = start
-    if in_time:
+    if stepped is not None:
         generator = torch.Generator().manual_seed(seed)
-        measured = level.reset(p, payloads, generator=generator).to(mdp.dtype)
-        tip = level.tip.to(mdp.dtype)
+        measured = stepped.reset(p, payloads, generator=generator).to(mdp.dtype)
+        tip = stepped.tip.to(mdp.dtype)
     else:
-        plant = torch_plant(level)
+        plant = torch_plant(static)
         tip = plant(p, payloads).to(mdp.dtype)
         measured = tip
     timing = TimeObservation.start(measured)
@@ -161,8 +174,8 @@ def _track(
         tgt = targets[k].expand(b, 3)
         obs = mdp.observe(measured, tgt, payloads, p, timing)
         p, applied, *_ = mdp.apply_action(p, policy(obs))
-        if in_time:
-            new_measured, tip = level.step(p)
+        if stepped is not None:
+            new_measured, tip = stepped.step(p)
             new_measured, tip = new_measured.to(mdp.dtype), tip.to(mdp.dtype)
         else:
             tip = plant(p, payloads).to(mdp.dtype)

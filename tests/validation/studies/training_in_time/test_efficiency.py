@@ -22,8 +22,9 @@ from fidelity_levels.time_fe import Effects
 from softarm_fem import default_arm
 from softarm_fem.errors import SoftarmInputError
 from softarm_fem.provenance import load_tensors
+from tests.factories import tiny_time_train_config
 from training.checkpoint import checkpoint_env_steps
-from training.config import EnvConfig, ModelConfig, PPOConfig, TrainConfig
+from training.config import EnvConfig
 from training.evaluation import held_out_tasks
 from training.mdp import Tasks
 from training.policy import load_policy
@@ -38,26 +39,14 @@ from validation.studies.training_in_time.efficiency import (
 
 SPEC = default_arm()
 PERIOD = 0.1  # [s] the default arm's control period
-# as tests/training/test_time_env.py's TRAIN, with an evaluation (and so a checkpoint) after every iteration and a
-# held-out set of two payloads
-TRAIN = TrainConfig(
-    env=EnvConfig(
-        num_envs=64,
-        episode_length=12,
-        task_pool_size=256,
-        task_pool_refresh=32,
-        task_pool_refresh_interval=4,
-        control_period=PERIOD,
-        observation="extended",
-    ),
-    actor=ModelConfig(hidden_dims=(32, 32)),
-    critic=ModelConfig(hidden_dims=(32, 32)),
-    ppo=PPOConfig(num_mini_batches=4),
+# the tiny run in time, for three iterations, with an evaluation (and so a checkpoint) after every one and a held-out
+# set of two payloads
+TRAIN = tiny_time_train_config(
+    env={"observation": "extended"},
     total_env_steps=64 * 24 * 3,
     eval_interval=1,
     eval_targets_per_payload=1,
     eval_payloads=(0.0, 0.2),
-    seed=0,
 )
 STEPS = 2  # [-] control steps per FE episode in time (the episode is 12)
 

@@ -13,16 +13,19 @@ holds for one control period. None of them ever sees the true tip.
 - `rrl` / `rl`: a trained policy on `ReachMDP.observe(measured, target, payload, commanded pressures)`, through
   the same action law and the same MDP (dtype, scales) as in training.
 
-`time_controller` builds one in a worker process; policies are loaded from their directory once per process
-(`cached_policy`), so that a task carries only the directory's path.
+`time_controller` builds one in a worker process through `BUILDERS`, the one table from registry name to builder:
+adding a controller in time is its entry in `validation.studies.evaluation.registry` and its builder in that table.
+Policies are loaded from their directory once per process (`cached_policy`), so that a task carries only the
+directory's path.
 """
 
 from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
@@ -33,17 +36,40 @@ from softarm_fem import ArmSpec
 from softarm_fem.errors import SoftarmInputError
 from training.config import EnvConfig
 from training.mdp import ReachMDP, TimeObservation
+from validation.studies.evaluation.registry import (
+    CONTROLLER_NAMES,
+    IK_OPEN_LOOP,
+    JACOBIAN_CLOSED_LOOP,
+    MODEL_BASED,
+    RL,
+    RRL,
+    check_controllers,
+)
 from validation.studies.evaluation.static.controllers import DEFAULT_DAMPING, dls_actions
 
-TIME_CONTROLLERS = ("ik_open_loop", "jacobian_closed_loop", "rrl", "rl")
-"""Controllers of the evaluation in time; `rrl` and `rl` need a policy directory."""
-BASELINES = ("ik_open_loop", "jacobian_closed_loop")
-"""The controllers that need no trained policy."""
+if TYPE_CHECKING:
+    from training.policy import TrainedPolicy
 
 TimeController = Callable[[np.ndarray, np.ndarray, float, np.ndarray, np.ndarray], np.ndarray]
 """``controller(measured (3,) [m], target (3,) [m], payload [kg], commanded (6,) [Pa], ik (6,) [Pa]) -> (6,) [Pa]``."""
 
-_POLICIES: dict[tuple[str, str], Any] = {}  # (resolved directory, arm hash) -> TrainedPolicy, per worker process
+
+@dataclass(frozen=True)
+class ControllerInputs:
+    """What a builder of a controller in time is given (`BUILDERS`)."""
+
+    name: str  # the controller's registry name
+    spec: ArmSpec  # the arm
+    env: EnvConfig  # the MDP settings of the action law (a policy's own for a learned controller)
+    policy_dir: str | None  # the policy directory of a learned controller, else None
+    damping: float  # [m] lambda of the Jacobian loop's damped least squares
+    control_period: float  # [s] the loop's control period
+
+
+TimeControllerBuilder = Callable[[ControllerInputs], tuple[TimeController, torch.dtype]]
+"""``builder(inputs) -> (a new controller, the dtype it holds its commanded pressures in)``."""
+
+_POLICIES: dict[tuple[str, str], TrainedPolicy] = {}  # (resolved directory, arm hash) -> policy, per worker process
 _PCC: dict[str, PCCModel] = {}  # arm hash -> PCC model, per worker process
 
 
@@ -59,7 +85,7 @@ class _SteppedPlant:
         return _stepped_plant(pressures, payload)
 
 
-def cached_policy(directory: str | Path, spec: ArmSpec) -> Any:
+def cached_policy(directory: str | Path, spec: ArmSpec) -> TrainedPolicy:
     """The `training.policy.TrainedPolicy` in `directory`, loaded once per process (checked against `spec`)."""
     from training import load_policy
 
@@ -69,7 +95,7 @@ def cached_policy(directory: str | Path, spec: ArmSpec) -> Any:
     return _POLICIES[key]
 
 
-def policy_mdp(policy: Any, spec: ArmSpec, control_period: float) -> ReachMDP:
+def policy_mdp(policy: TrainedPolicy, spec: ArmSpec, control_period: float) -> ReachMDP:
     """The policy's training MDP (observation builder, action law, dtype), without a forward map, for a loop at
     `control_period` [s] (refused, with the reason, if it was trained for another: `TrainedPolicy.check_loop`)."""
     return policy.mdp(_SteppedPlant(), spec, control_period=control_period)
@@ -95,32 +121,40 @@ def time_controller(
     control_period: float | None = None,
 ) -> tuple[TimeController, torch.dtype]:
     """A new controller `name` (one per episode: a policy with the extended observation remembers its last action
-    and reading) and the dtype it holds its commanded pressures in.
+    and reading) and the dtype it holds its commanded pressures in, from its builder in `BUILDERS`.
 
     Args:
         name: one of `TIME_CONTROLLERS`.
         spec: the arm.
-        env: the MDP settings of the action law (the policies' own for `rrl`/`rl`).
-        policy_dir: the policy directory (`rrl` and `rl` only).
+        env: the MDP settings of the action law (the policies' own for a learned controller).
+        policy_dir: the policy directory (learned controllers only).
         damping: lambda [m] of the Jacobian loop's damped least squares.
         control_period: the loop's control period [s]; default the arm's.
 
     Raises:
-        SoftarmInputError: an unknown controller, a policy controller without a directory, or a policy trained for
+        SoftarmInputError: an unknown controller, a learned controller without a directory, or a policy trained for
             another control period or observation (`TrainedPolicy.check_loop`).
     """
+    check_controllers((name,), TIME_CONTROLLERS)
     period = float(spec.control.period) if control_period is None else float(control_period)
-    if name == "ik_open_loop":
-        return _ik_open_loop, torch.float64
-    if name == "jacobian_closed_loop":
-        return _jacobian_loop(_pcc(spec), baseline_mdp(spec, env), damping), torch.float64
-    if name in ("rrl", "rl"):
-        if policy_dir is None:
-            raise SoftarmInputError(f"controller '{name}' needs a policy directory (softarm train)")
-        policy = cached_policy(policy_dir, spec)
-        mdp = policy_mdp(policy, spec, period)
-        return _policy_controller(policy, mdp), mdp.dtype
-    raise SoftarmInputError(f"unknown controller '{name}'; valid: {', '.join(TIME_CONTROLLERS)}")
+    return BUILDERS[name](ControllerInputs(name, spec, env, policy_dir, damping, period))
+
+
+def _build_ik_open_loop(inputs: ControllerInputs) -> tuple[TimeController, torch.dtype]:
+    return _ik_open_loop, torch.float64
+
+
+def _build_jacobian_loop(inputs: ControllerInputs) -> tuple[TimeController, torch.dtype]:
+    mdp = baseline_mdp(inputs.spec, inputs.env)
+    return _jacobian_loop(_pcc(inputs.spec), mdp, inputs.damping), torch.float64
+
+
+def _build_policy(inputs: ControllerInputs) -> tuple[TimeController, torch.dtype]:
+    if inputs.policy_dir is None:
+        raise SoftarmInputError(f"controller '{inputs.name}' needs a policy directory (softarm train)")
+    policy = cached_policy(inputs.policy_dir, inputs.spec)
+    mdp = policy_mdp(policy, inputs.spec, inputs.control_period)
+    return _policy_controller(policy, mdp), mdp.dtype
 
 
 def _ik_open_loop(
@@ -145,7 +179,7 @@ def _jacobian_loop(model: PCCModel, mdp: ReachMDP, damping: float) -> TimeContro
     return decide
 
 
-def _policy_controller(policy: Any, mdp: ReachMDP) -> TimeController:
+def _policy_controller(policy: TrainedPolicy, mdp: ReachMDP) -> TimeController:
     """The policy's decisions; for the extended observation it keeps the last applied action and reading, and the
     time in the episode saturates at the training episode's end (an evaluation may run longer)."""
     timing: TimeObservation | None = None
@@ -173,10 +207,27 @@ def _policy_controller(policy: Any, mdp: ReachMDP) -> TimeController:
     return decide
 
 
+BUILDERS: dict[str, TimeControllerBuilder] = {
+    IK_OPEN_LOOP: _build_ik_open_loop,
+    JACOBIAN_CLOSED_LOOP: _build_jacobian_loop,
+    RRL: _build_policy,
+    RL: _build_policy,
+}
+"""The builder of each controller in time, by registry name: the one table `time_controller` dispatches through."""
+
+TIME_CONTROLLERS: tuple[str, ...] = tuple(n for n in CONTROLLER_NAMES if n in BUILDERS)
+"""Controllers of the evaluation in time, in registry order (its tables' order); the learned ones need a policy."""
+BASELINES: tuple[str, ...] = tuple(n for n in MODEL_BASED if n in BUILDERS)
+"""The controllers in time that need no trained policy, in registry order."""
+
+
 __all__ = [
     "BASELINES",
+    "BUILDERS",
     "TIME_CONTROLLERS",
+    "ControllerInputs",
     "TimeController",
+    "TimeControllerBuilder",
     "baseline_mdp",
     "cached_policy",
     "policy_mdp",

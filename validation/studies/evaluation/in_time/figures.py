@@ -9,14 +9,13 @@ from __future__ import annotations
 from collections import defaultdict
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from fidelity_levels.time_fe import EFFECT_NAMES
 from validation.plots import pyplot, save_figure
 from validation.studies.evaluation.in_time.controllers import TIME_CONTROLLERS
-from validation.studies.evaluation.in_time.results import TimeReport, TimeRow
+from validation.studies.evaluation.in_time.results import ConvergenceCurve, TimeReport, TimeRow
 from validation.units import to_mm
 
 MAIN_EFFECTS = {"fem_static": "none", "fem_time": "all"}
@@ -148,7 +147,7 @@ def plot_time_tracking(
 def plot_time_convergence(report: TimeReport, path: str | Path) -> Path:
     """Fixed targets: true-tip error vs time of every controller (mean over points, trajectories and payloads), one
     panel per plant, one line style per control rate."""
-    curves: dict[tuple[str, str, float], list[Any]] = defaultdict(list)
+    curves: dict[tuple[str, str, float], list[ConvergenceCurve]] = defaultdict(list)
     for c in report.convergence:
         if MAIN_EFFECTS.get(c.plant) == c.effects:
             curves[(c.plant, c.controller, c.control_hz)].append(c)

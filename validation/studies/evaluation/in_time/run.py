@@ -30,7 +30,8 @@ import dataclasses
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from functools import cached_property
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
@@ -53,9 +54,13 @@ from validation.studies.evaluation.in_time.episodes import (
     run_episode,
 )
 from validation.studies.evaluation.in_time.results import TimeReport, summarise
-from validation.studies.evaluation.static.run import _shared_env
-from validation.trajectories import check_trajectory, closed_polyline_length, is_target_file, trajectory
+from validation.studies.evaluation.registry import CONTROLLERS, RL, check_controllers
+from validation.studies.evaluation.static.run import shared_env
+from validation.trajectories import ResolvedTrajectory, closed_polyline_length, resolve_trajectories, trajectory
 from validation.units import to_g
+
+if TYPE_CHECKING:
+    from training.policy import TrainedPolicy
 
 MAX_CONTROL_HZ = 100.0  # [Hz] above it the control period is shorter than the plant's integrator step
 LAP_TIMES: tuple[tuple[str, float], ...] = (("circle", 10.0), ("viviani", 20.0))
@@ -88,9 +93,7 @@ class TimeEvaluationConfig:
     step_size: float = DEFAULT_TIME_STEP  # [s] largest integrator step of the time plant
 
     def __post_init__(self) -> None:
-        for t in (*self.trajectories, *(self.budget_trajectories or ())):
-            check_trajectory(t)
-        _check_names("controller", self.controllers or (), TIME_CONTROLLERS)
+        check_controllers(self.controllers or (), TIME_CONTROLLERS)
         _check_names("plant", self.plants, TIME_PLANTS)
         _check_names("task", self.tasks, TIME_TASKS)
         for hz in self.control_hz or ():
@@ -102,6 +105,7 @@ class TimeEvaluationConfig:
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0.0):
                 raise SoftarmInputError(f"{name} {v!r} {unit} must be a finite number > 0 {unit}")
+        _ = self.resolved  # every trajectory checked (each target file read) on construction, and kept
         if "moving" in self.tasks:
             for t in self.trajectories:
                 self.lap_time(t)
@@ -110,6 +114,12 @@ class TimeEvaluationConfig:
                 raise SoftarmInputError(
                     f"payload {to_g(m):g} g is outside [0, {to_g(self.fe_settings.max_payload):g}] g"
                 )
+
+    @cached_property
+    def resolved(self) -> dict[str, ResolvedTrajectory]:
+        """Each trajectory (and budget trajectory) resolved once, at `points` points (a target file read once):
+        name -> record."""
+        return resolve_trajectories((*self.trajectories, *(self.budget_trajectories or ())), self.points)
 
     def rates(self, spec: ArmSpec) -> tuple[float, ...]:
         """The control rates [Hz], the first one the budget's; each checked against the episode lengths."""
@@ -125,8 +135,9 @@ class TimeEvaluationConfig:
         return tuple(float(hz) for hz in rates)
 
     def lap_time(self, name: str) -> float:
-        """Lap time [s] of trajectory `name` in the moving task: its `lap_times` entry; a target file without one
-        runs along its closed polyline (its rows in order, the last back to the first) at `DEFAULT_SPEED`.
+        """Lap time [s] of trajectory `name` in the moving task: its `lap_times` entry; a target file of this
+        evaluation without one runs along its closed polyline (its rows in order, the last back to the first) at
+        `DEFAULT_SPEED`.
 
         Raises:
             SoftarmInputError: the lap time is missing (a built-in without an entry), not a finite number > 0 s, or
@@ -134,8 +145,9 @@ class TimeEvaluationConfig:
         """
         laps = dict(self.lap_times)
         lap, how = laps.get(name), ""
-        if name not in laps and is_target_file(name):
-            lap = closed_polyline_length(trajectory(name)) / DEFAULT_SPEED
+        traj = self.resolved.get(name)
+        if name not in laps and traj is not None and traj.from_file:
+            lap = closed_polyline_length(traj.points) / DEFAULT_SPEED
             how = f" (its closed path at {DEFAULT_SPEED * 1e3:.1f} mm/s; give its lap time in lap_times)"
         if not (isinstance(lap, int | float) and math.isfinite(lap) and lap > 0.0):
             raise SoftarmInputError(f"lap time of '{name}' {lap!r} s must be a finite number > 0 s{how}")
@@ -148,16 +160,17 @@ def _check_names(what: str, names: tuple[str, ...], valid: tuple[str, ...]) -> N
             raise SoftarmInputError(f"unknown {what} '{n}'; valid: {', '.join(valid)}")
 
 
-def moving_targets(name: str, phase: np.ndarray) -> np.ndarray:
-    """Targets (K, 3) [m] at `phase` (K,) in laps (0: the start point; 1: back at it), uniform in arc length.
+def moving_targets(traj: ResolvedTrajectory, phase: np.ndarray) -> np.ndarray:
+    """Targets (K, 3) [m] of trajectory `traj` at `phase` (K,) in laps (0: the start point; 1: back at it), uniform
+    in arc length.
 
-    Linear along the closed polyline (the last point back to the first) of `trajectory(name, FINE_POINTS)`: a
-    built-in curve's `FINE_POINTS` points, uniformly spaced in its own arc length, are reached at phases i /
-    FINE_POINTS; a target file's rows at their fraction of the polyline's length.
+    Linear along the closed polyline (the last point back to the first) of `traj.resampled(FINE_POINTS)`: a built-in
+    curve's `FINE_POINTS` points, uniformly spaced in its own arc length, are reached at phases i / FINE_POINTS; a
+    target file's rows at their fraction of the polyline's length.
     """
-    pts = trajectory(name, FINE_POINTS)
+    pts = traj.resampled(FINE_POINTS).points
     closed = np.vstack([pts, pts[:1]])
-    if is_target_file(name):
+    if traj.from_file:
         s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(closed, axis=0), axis=1))])
         if s[-1] == 0.0:  # every row the same point: the target stands still
             return np.repeat(pts[:1], np.size(phase), axis=0)
@@ -175,24 +188,25 @@ def _ik(pcc: PCCModel, targets: np.ndarray, what: str) -> np.ndarray:
     return np.asarray(res.pressures, dtype=float)
 
 
-def controllers_to_run(config: TimeEvaluationConfig, policies: Mapping[str, Any]) -> tuple[str, ...]:
-    """The controllers of `config` (default: the baselines and every policy), each policy one given."""
-    names = config.controllers if config.controllers is not None else (*BASELINES, *sorted(policies, reverse=True))
+def controllers_to_run(config: TimeEvaluationConfig, policies: Mapping[str, TrainedPolicy]) -> tuple[str, ...]:
+    """The controllers of `config` (default: the baselines and every policy), each learned one's policy given, in
+    the order of `TIME_CONTROLLERS`."""
+    names = config.controllers if config.controllers is not None else (*BASELINES, *policies)
     for n in names:
-        if n in ("rrl", "rl") and n not in policies:
+        if CONTROLLERS[n].learned and n not in policies:
             raise SoftarmInputError(f"controller '{n}' needs its policy: pass --policy DIR of an {n.upper()} policy")
     return tuple(n for n in TIME_CONTROLLERS if n in names)
 
 
-def plan_episodes(spec: ArmSpec, policies: Mapping[str, Any], config: TimeEvaluationConfig) -> list[Episode]:
+def plan_episodes(spec: ArmSpec, policies: Mapping[str, TrainedPolicy], config: TimeEvaluationConfig) -> list[Episode]:
     """Every episode of the evaluation, each once (a budget run that is also a main run is not repeated).
 
     Args:
         spec: the arm.
-        policies: {"rrl": TrainedPolicy, "rl": TrainedPolicy} (either may be missing; `load_policies`).
+        policies: learned controller name -> its policy (either may be missing; `load_policies`).
         config: what to run.
     """
-    env = _shared_env(policies)
+    env = shared_env(policies)
     controllers = controllers_to_run(config, policies)
     rates = config.rates(spec)
     for name, policy in policies.items():  # before any FE work: a policy trained in time runs at its own rate only
@@ -212,16 +226,17 @@ def plan_episodes(spec: ArmSpec, policies: Mapping[str, Any], config: TimeEvalua
     plants = [(p, plant_effects(p)) for p in config.plants]
     budget_trajectories = config.budget_trajectories or config.trajectories[:1]
     for traj in config.trajectories:
+        resolved = config.resolved[traj]
         if "points" in config.tasks:
-            targets = trajectory(traj, config.points)
+            targets = resolved.points
             ik = _ik(pcc, targets, f"'{traj}'")
             starts = {c: ik for c in controllers}
-            if "rl" in controllers:  # the static study's RL starts: one seeded draw for the trajectory's points
+            if RL in controllers:  # the static study's RL starts: one seeded draw for the trajectory's points
                 gen = torch.Generator().manual_seed(config.seed)
-                rl_env = policies["rl"].config.env
-                mdp = policy_mdp(policies["rl"], spec, rl_env.control_period or spec.control.period)
-                tt = torch.as_tensor(targets)
-                starts["rl"] = mdp.start_pressures(tt, torch.zeros(len(tt), dtype=tt.dtype), gen).double().numpy()
+                rl_env = policies[RL].config.env
+                mdp = policy_mdp(policies[RL], spec, rl_env.control_period or spec.control.period)
+                tt = torch.tensor(targets)  # a copy: the record is shared
+                starts[RL] = mdp.start_pressures(tt, torch.zeros(len(tt), dtype=tt.dtype), gen).double().numpy()
             for hz in rates:
                 n = max(1, round(config.budget * hz))
                 for i in range(len(targets)):
@@ -236,9 +251,10 @@ def plan_episodes(spec: ArmSpec, policies: Mapping[str, Any], config: TimeEvalua
         if "moving" not in config.tasks:
             continue
         lap = config.lap_time(traj)
+        fine = resolved.resampled(FINE_POINTS)
         for hz in rates:
             n = max(1, round(lap * hz))
-            targets = moving_targets(traj, np.arange(n + 1) / hz / lap)
+            targets = moving_targets(fine, np.arange(n + 1) / hz / lap)
             ik = _ik(pcc, targets, f"the moving '{traj}' target")
             variants = [(m, c, p, e) for m in config.payloads for c in controllers for p, e in plants]
             if config.effects_budget and hz == rates[0] and traj in budget_trajectories:
@@ -259,7 +275,7 @@ def plan_episodes(spec: ArmSpec, policies: Mapping[str, Any], config: TimeEvalua
 
 def evaluate_in_time(
     spec: ArmSpec,
-    policies: Mapping[str, Any],
+    policies: Mapping[str, TrainedPolicy],
     config: TimeEvaluationConfig = TimeEvaluationConfig(),
     scheduler: str | None = None,
     workers: int | None = None,
@@ -270,7 +286,7 @@ def evaluate_in_time(
 
     Args:
         spec: the arm.
-        policies: {"rrl": TrainedPolicy, "rl": TrainedPolicy} (either may be missing; `load_policies`); the
+        policies: learned controller name -> its policy (either may be missing; `load_policies`); the
             workers load them again from their directories.
         config: what to run.
         scheduler: a Dask scheduler address; None for local worker processes.

@@ -10,6 +10,7 @@ the model's Jacobian per unit action (PCC or reduced level).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import torch
 
@@ -18,6 +19,7 @@ from fidelity_levels.ik import level_tip_jacobian
 from softarm_fem.errors import SoftarmInputError
 from training.evaluation import RolloutResult, closed_loop_rollout
 from training.mdp import ReachMDP, Tasks
+from validation.studies.evaluation.registry import IK_OPEN_LOOP, JACOBIAN_CLOSED_LOOP
 
 DEFAULT_DAMPING = 2e-3  # [m] lambda: a step per unit action moves the tip ~20 mm, so 2 mm damps only near-singular J
 
@@ -51,3 +53,25 @@ def jacobian_rollout(
         return dls_actions(jac.to(mdp.dtype) * mdp.cfg.action_scale, targets - tip, damping)  # J per unit action
 
     return closed_loop_rollout(step, mdp, tasks, int(steps))
+
+
+StaticRollout = Callable[[TorchLevel, ReachMDP, Tasks, int], RolloutResult]
+"""``rollout(Jacobian model, MDP, tasks, episode length [-]) -> RolloutResult``: a model-based controller of the static
+study, from the tasks' start pressures."""
+
+
+def ik_open_loop_rollout(model: TorchLevel, mdp: ReachMDP, tasks: Tasks, steps: int) -> RolloutResult:
+    """The start pressures applied once, no feedback: the tip measured at them (`steps` is unused)."""
+    return jacobian_rollout(model, mdp, tasks, steps=0)
+
+
+def jacobian_closed_loop_rollout(model: TorchLevel, mdp: ReachMDP, tasks: Tasks, steps: int) -> RolloutResult:
+    """`steps` damped-least-squares steps on the measured tip with `model`'s Jacobian (`jacobian_rollout`)."""
+    return jacobian_rollout(model, mdp, tasks, steps=steps)
+
+
+STATIC_BASELINES: dict[str, StaticRollout] = {
+    IK_OPEN_LOOP: ik_open_loop_rollout,
+    JACOBIAN_CLOSED_LOOP: jacobian_closed_loop_rollout,
+}
+"""The model-based controllers of the static study, by registry name, in the order of its rows."""

@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from validation.plots import save_figure, tracking_grid
 from validation.units import to_mm
 
+if TYPE_CHECKING:
+    from validation.studies.evaluation.static.run import EvaluationReport
 
-def plot_policy_tracking(report, trajectory: str, path: str | Path) -> Path:
+
+def plot_policy_tracking(report: EvaluationReport, trajectory: str, path: str | Path) -> Path:
     """Targets vs final tips of every controller on every plant (xy and xz), one column per payload (Figs. 6-7)."""
     from validation.trajectories import trajectory as points_of
 

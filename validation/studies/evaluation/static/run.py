@@ -15,7 +15,8 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from functools import cached_property
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
@@ -28,11 +29,16 @@ from training.config import EnvConfig
 from training.evaluation import RolloutResult
 from training.mdp import ReachMDP, Tasks, torch_plant
 from validation.paper import PAYLOADS_KG, TABLE1_MM, TRAJECTORY_POINTS
-from validation.studies.evaluation.static.controllers import jacobian_rollout
-from validation.trajectories import check_trajectory, trajectory
+from validation.studies.evaluation.registry import IK_OPEN_LOOP, JACOBIAN_CLOSED_LOOP, LEARNED, RL, RRL
+from validation.studies.evaluation.static.controllers import STATIC_BASELINES
+from validation.trajectories import ResolvedTrajectory, resolve_trajectories
 from validation.units import to_g, to_mm
 
-CONTROLLERS = ("ik_open_loop", "jacobian_closed_loop", "rl", "rrl")
+if TYPE_CHECKING:
+    from training.policy import TrainedPolicy
+
+TABLE1_CONTROLLERS = (IK_OPEN_LOOP, JACOBIAN_CLOSED_LOOP, RL, RRL)
+"""The controllers of the static study in the order of its Table 1 columns (the paper's: RL before RRL)."""
 PLANTS = ("reduced", "fem")
 
 PAPER_TABLE1_MM = TABLE1_MM
@@ -52,13 +58,12 @@ class EvaluationConfig:
     fe_settings: FESettings = field(default_factory=FESettings)
 
     def __post_init__(self) -> None:
-        for t in self.trajectories:
-            check_trajectory(t)
         for p in self.plants:
             if p not in PLANTS:
                 raise SoftarmInputError(f"unknown plant '{p}'; valid plants: {', '.join(PLANTS)}")
         if self.points < 1:
             raise SoftarmInputError(f"points {self.points} must be >= 1")
+        _ = self.resolved  # every trajectory checked (each target file read) on construction, and kept
         if self.jacobian_model not in ("pcc", "reduced"):
             raise SoftarmInputError(f"jacobian_model '{self.jacobian_model}' is not one of: pcc, reduced")
         for m in self.payloads:
@@ -66,6 +71,11 @@ class EvaluationConfig:
                 raise SoftarmInputError(
                     f"payload {to_g(m):g} g is outside [0, {to_g(self.fe_settings.max_payload):g}] g"
                 )
+
+    @cached_property
+    def resolved(self) -> dict[str, ResolvedTrajectory]:
+        """Each trajectory resolved once, at `points` points (a target file read once): name -> record."""
+        return resolve_trajectories(self.trajectories, self.points)
 
 
 @dataclass(frozen=True)
@@ -135,7 +145,7 @@ def _row(traj: str, m: float, controller: str, plant: str, res: RolloutResult) -
 
 def evaluate_controllers(
     spec: ArmSpec,
-    policies: Mapping[str, Any],
+    policies: Mapping[str, TrainedPolicy],
     reduced: TorchLevel | None,
     config: EvaluationConfig = EvaluationConfig(),
     progress: Callable[[str], None] | None = None,
@@ -144,13 +154,13 @@ def evaluate_controllers(
 
     Args:
         spec: the arm.
-        policies: {"rrl": TrainedPolicy, "rl": TrainedPolicy} (either may be missing); they must share one MDP
+        policies: learned controller name (`RRL`, `RL`) -> its policy (either may be missing); they must share one MDP
             (action scale, episode length), which also governs the baseline controllers.
         reduced: the calibrated reduced level (needed for the `reduced` plant and a reduced Jacobian).
         config: trajectories, payloads, plants and settings.
         progress: called with a short message before each block.
     """
-    env = _shared_env(policies)
+    env = shared_env(policies)
     if ("reduced" in config.plants or config.jacobian_model == "reduced") and reduced is None:
         raise SoftarmInputError("the 'reduced' plant and Jacobian need a calibrated reduced model (softarm calibrate)")
     pcc = PCCModel(spec)
@@ -168,7 +178,7 @@ def evaluate_controllers(
     rows: list[TrackingRow] = []
     tips: dict[tuple[str, str, str, float], np.ndarray] = {}
     for traj in config.trajectories:
-        targets = torch.as_tensor(trajectory(traj, config.points), dtype=torch.float64)
+        targets = torch.tensor(config.resolved[traj].points, dtype=torch.float64)  # a copy: the record is shared
         ik = pcc.inverse(targets.numpy(), np.zeros(len(targets)))
         if not ik.success.all():
             raise SoftarmInputError(
@@ -188,11 +198,17 @@ def evaluate_controllers(
     return EvaluationReport(spec_hash=spec.spec_hash, rows=rows, gap=gap, tips=tips)
 
 
-def _shared_env(policies: Mapping[str, Any]) -> EnvConfig:
-    """The environment settings every policy was trained with (they must agree on the action law)."""
-    unknown = set(policies) - {"rl", "rrl"}
+def shared_env(policies: Mapping[str, TrainedPolicy]) -> EnvConfig:
+    """The environment settings every policy was trained with (they must agree on the action law); the defaults
+    without policies.
+
+    Raises:
+        SoftarmInputError: a name that is not a learned controller, or policies trained with another action scale
+            or episode length.
+    """
+    unknown = set(policies) - set(LEARNED)
     if unknown:
-        raise SoftarmInputError(f"unknown policy name(s) {sorted(unknown)}; valid: rl, rrl")
+        raise SoftarmInputError(f"unknown policy name(s) {sorted(unknown)}; valid: {', '.join(LEARNED)}")
     env_cfgs = {name: pol.config.env for name, pol in policies.items()}
     env = next(iter(env_cfgs.values()), EnvConfig())
     for name, cfg in env_cfgs.items():
@@ -206,7 +222,7 @@ def _rollouts(
     env: EnvConfig,
     plant: FidelityLevel,
     jac_model: TorchLevel,
-    policies: Mapping[str, Any],
+    policies: Mapping[str, TrainedPolicy],
     targets: torch.Tensor,
     payloads: torch.Tensor,
     ik_p: torch.Tensor,
@@ -217,8 +233,7 @@ def _rollouts(
     base = ReachMDP(spec, dataclasses.replace(env, prior="none"), torch_plant(plant), dtype=torch.float64)
     ik_tasks = Tasks(targets, payloads, ik_p.clone())
     results = {
-        "ik_open_loop": jacobian_rollout(jac_model, base, ik_tasks, steps=0),
-        "jacobian_closed_loop": jacobian_rollout(jac_model, base, ik_tasks, steps=env.episode_length),
+        name: rollout(jac_model, base, ik_tasks, env.episode_length) for name, rollout in STATIC_BASELINES.items()
     }
     for name, pol in policies.items():
         mdp = pol.mdp(plant, spec)
@@ -228,7 +243,7 @@ def _rollouts(
     return results
 
 
-def _gaps(rows: list[TrackingRow], policies: Mapping[str, Any], config: EvaluationConfig) -> list[GapRow]:
+def _gaps(rows: list[TrackingRow], policies: Mapping[str, TrainedPolicy], config: EvaluationConfig) -> list[GapRow]:
     """Each policy's MAE on fem minus its MAE on reduced, per trajectory and payload."""
     gap = []
     for name in policies:

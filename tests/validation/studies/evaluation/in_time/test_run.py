@@ -28,7 +28,7 @@ from validation.studies.evaluation.in_time.run import (
     plan_episodes,
 )
 from validation.studies.evaluation.static.controllers import jacobian_rollout
-from validation.trajectories import trajectory
+from validation.trajectories import resolve_trajectory, trajectory
 
 SPEC = default_arm()
 TINY = TimeEvaluationConfig(
@@ -144,11 +144,12 @@ def test_report_rows_keys_budget_and_figures(tmp_path):
 def test_moving_targets_run_along_the_trajectory_uniformly():
     for name in ("circle", "viviani"):
         pts = trajectory(name, 50)
-        on_points = moving_targets(name, np.arange(50) / 50)
+        traj = resolve_trajectory(name, 50)
+        on_points = moving_targets(traj, np.arange(50) / 50)
         # the 50 points are vertices of the fine polyline (every 20th of its 1000)
         np.testing.assert_allclose(on_points, pts, rtol=0, atol=1e-12)
-        np.testing.assert_allclose(moving_targets(name, np.array([1.0, 2.25])), moving_targets(name, [0.0, 0.25]))
-        steps = np.linalg.norm(np.diff(moving_targets(name, np.linspace(0.0, 1.0, 401)), axis=0), axis=1)
+        np.testing.assert_allclose(moving_targets(traj, np.array([1.0, 2.25])), moving_targets(traj, [0.0, 0.25]))
+        steps = np.linalg.norm(np.diff(moving_targets(traj, np.linspace(0.0, 1.0, 401)), axis=0), axis=1)
         # uniform in arc length, to the fine resampling of trajectories.viviani (observed 1.6e-6)
         assert steps.max() / steps.min() < 1.0 + 1e-5
 
@@ -159,7 +160,8 @@ def test_moving_targets_run_along_the_trajectory_uniformly():
         ({"control_hz": (0.0,)}, "control rate 0.0 Hz is outside (0, 100] Hz"),
         ({"control_hz": (250.0,)}, "control rate 250.0 Hz is outside (0, 100] Hz"),
         ({"budget": -1.0}, "budget -1.0 s must be a finite number > 0 s"),
-        ({"controllers": ("pid",)}, "unknown controller 'pid'"),
+        ({"controllers": ("pid",)}, "unknown controller 'pid'; valid controllers: ik_open_loop, jacobian_closed_loop,"),
+        ({"controllers": ("rrl", "rrl")}, "controller 'rrl' named more than once; valid controllers: ik_open_loop"),
         ({"plants": ("fem",)}, "unknown plant 'fem'; valid: fem_static, fem_time"),
         ({"payloads": (9.0,)}, "payload 9000 g is outside [0, 5000] g"),
         ({"lap_times": (("circle", 0.0),)}, "lap time of 'circle' 0.0 s must be a finite number > 0 s"),
@@ -182,15 +184,13 @@ def test_plan_refuses_what_it_cannot_run():
 @pytest.fixture(scope="module")
 def policies(tmp_path_factory):
     """Two tiny real rsl-rl runs on the PCC level (RRL and RL), a few PPO iterations each."""
-    from training.config import TrainConfig
+    from tests.factories import tiny_train_config
     from training.policy import load_policy
     from training.runner import train
 
     out = {}
     for prior, name in (("ik", "rrl"), ("none", "rl")):
-        cfg = TrainConfig(
-            env=EnvConfig(prior=prior, num_envs=64), total_env_steps=2 * 24 * 64, eval_targets_per_payload=4, seed=0
-        )
+        cfg = tiny_train_config(env={"prior": prior})
         d = tmp_path_factory.mktemp(name)
         train(PCCModel(SPEC), cfg, d, spec=SPEC)
         out[name] = load_policy(d, SPEC)

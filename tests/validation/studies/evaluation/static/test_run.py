@@ -6,7 +6,7 @@ import pytest
 from fidelity_levels import PCCModel
 from fidelity_levels.reduced import ReducedModel
 from softarm_fem import default_arm
-from training.config import EnvConfig, TrainConfig
+from tests.factories import tiny_train_config
 from training.policy import load_policy
 from training.runner import train
 from validation.paper import PAYLOADS_KG
@@ -20,9 +20,7 @@ def policies(tmp_path_factory):
     """Two tiny real rsl-rl runs on the PCC level (RRL and RL), a few PPO iterations each."""
     out = {}
     for prior, name in (("ik", "rrl"), ("none", "rl")):
-        cfg = TrainConfig(
-            env=EnvConfig(prior=prior, num_envs=64), total_env_steps=2 * 24 * 64, eval_targets_per_payload=4, seed=0
-        )
+        cfg = tiny_train_config(env={"prior": prior})
         d = tmp_path_factory.mktemp(name)
         train(PCCModel(SPEC), cfg, d, spec=SPEC)
         out[name] = load_policy(d, SPEC)
