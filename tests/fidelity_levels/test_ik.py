@@ -1,11 +1,74 @@
-"""Tests for `fidelity_levels.ik`'s settings: a bad value is refused when the settings are built."""
+"""Tests for `fidelity_levels.ik`: the settings the project solves with reach the tolerance they state on reachable
+targets of the PCC model, and a bad value is refused when the settings are built, naming the value and its range."""
 
 from __future__ import annotations
 
-import pytest
+import dataclasses
 
-from fidelity_levels.ik import IKSettings
+import numpy as np
+import pytest
+import torch
+
+from fidelity_levels.ik import IKSettings, level_inverse, solve_ik
+from fidelity_levels.pcc import PCCModel
+from softarm_fem import default_arm, kinematics
 from softarm_fem.errors import SoftarmInputError
+
+SPEC = default_arm()
+ANCHOR = IKSettings(tolerance=1e-4, max_iterations=15, table_size=0, starts=(0.5,))
+"""The calibration's anchor IK (`validation.studies.calibration.static.physics_ik_anchors`): 0.1 mm, 15 iterations
+from the middle of the pressure box, no start table, for the points of the test trajectories."""
+
+
+class _AutogradPCC:
+    """The PCC tip seen as any torch level (no `inverse`, no analytic Jacobian): `level_inverse` solves it as it
+    solves the reduced level, with autograd Jacobians and a start table of its own."""
+
+    name = "pcc-autograd"
+    spec = SPEC
+    tip_position_torch = staticmethod(PCCModel(SPEC).tip_position_torch)
+
+
+def _achieved(pressures: np.ndarray) -> np.ndarray:
+    """The PCC tip (B, 3) [m] at pressures (B, 6) [Pa], by the analytic forward kinematics (not the IK's model)."""
+    return kinematics.tip_position(np.asarray(pressures, dtype=float), SPEC)
+
+
+def _check_reached(pressures: np.ndarray, success: np.ndarray, targets: np.ndarray, tolerance: float) -> None:
+    lower, upper = SPEC.pressure_bounds
+    assert np.all(pressures >= lower) and np.all(pressures <= upper)
+    assert success.all()
+    assert np.linalg.norm(_achieved(pressures) - targets, axis=1).max() < tolerance
+
+
+@pytest.mark.parametrize("route", ["analytic", "autograd"])
+def test_the_default_settings_reach_every_reachable_target(route):
+    # the default settings are those of the PCC level's own inverse (the RL prior, `softarm ik`: analytic Jacobian)
+    # and of `level_inverse` on any other torch level (the reduced one: autograd Jacobian)
+    settings = IKSettings()
+    # targets that some pressures reach exactly: the tips of random pressure sets over the whole box
+    rng = np.random.default_rng(7)
+    lower, upper = SPEC.pressure_bounds
+    targets = _achieved(rng.uniform(lower, upper, (100, 6)))
+    zero = np.zeros(len(targets))
+    if route == "analytic":
+        res = PCCModel(SPEC, settings).inverse(targets, zero)
+    else:
+        res = level_inverse(_AutogradPCC(), targets, zero, settings)
+    _check_reached(res.pressures, res.success, targets, settings.tolerance)
+
+
+def test_the_calibration_anchor_settings_reach_the_trajectory_points():
+    from validation.trajectories import TRAJECTORIES
+
+    targets = np.concatenate([fn() for fn in TRAJECTORIES.values()])
+    lower, upper = (torch.as_tensor(b) for b in SPEC.pressure_bounds)
+    pcc = PCCModel(SPEC)
+    res = solve_ik(
+        pcc.tip_position_torch, torch.as_tensor(targets), torch.zeros(len(targets), dtype=torch.float64), lower, upper,
+        ANCHOR, jacobian_fn=pcc.tip_and_jacobian_torch,
+    ).numpy()  # fmt: skip
+    _check_reached(res.pressures, res.success, targets, ANCHOR.tolerance)
 
 
 @pytest.mark.parametrize(
@@ -13,9 +76,12 @@ from softarm_fem.errors import SoftarmInputError
     [
         ({"max_iterations": 0}, r"IKSettings.max_iterations = 0 \[-\] must be an integer >= 1"),
         ({"table_size": 2.5}, r"IKSettings.table_size = 2.5 \[-\] must be an integer >= 0"),
+        ({"table_starts": -1}, r"IKSettings.table_starts = -1 \[-\] must be an integer >= 0"),
+        ({"table_seed": True}, r"IKSettings.table_seed = True \[-\] must be an integer >= 0"),
         ({"tolerance": 0.0}, r"IKSettings.tolerance = 0.0 \[m\] must be finite and in \(0, inf\)"),
         ({"regularisation": -1e-3}, r"IKSettings.regularisation = -0.001 \[m\^2\] must be finite and in \[0, inf\)"),
         ({"regularisation_decay": 1.5}, r"IKSettings.regularisation_decay = 1.5 \[-\] must be finite and in \[0, 1\]"),
+        ({"regularisation_floor": np.inf}, r"IKSettings.regularisation_floor = inf \[m\^2\] must be finite"),
         ({"initial_damping": float("nan")}, r"IKSettings.initial_damping = nan \[m\^2\] must be finite"),
         ({"starts": (0.5, 1.2)}, r"IKSettings.starts = \(0.5, 1.2\) \[-\] must each be in \[0, 1\]"),
         ({"starts": (), "table_size": 0}, r"IKSettings.starts = \(\) gives no start"),
@@ -26,7 +92,9 @@ def test_bad_settings_are_refused_naming_field_value_unit_and_range(change, mess
         IKSettings(**change)
 
 
-def test_the_settings_in_use_are_valid():
-    IKSettings()
-    IKSettings(tolerance=1e-4, max_iterations=15, table_size=0, starts=(0.5,))  # the calibration's anchor IK
-    IKSettings(starts=())  # table starts only
+def test_a_variant_of_the_settings_in_use_is_checked_too():
+    # variants are built with dataclasses.replace, which runs the same checks
+    with pytest.raises(SoftarmInputError, match=r"^IKSettings.tolerance = -0.0001 \[m\] must be finite and in \(0, "):
+        dataclasses.replace(ANCHOR, tolerance=-1e-4)
+    with pytest.raises(SoftarmInputError, match=r"^IKSettings.starts = \(\) gives no start and neither does the table"):
+        dataclasses.replace(ANCHOR, starts=())

@@ -1,6 +1,7 @@
 """The reaching MDP in time (`training.time_env`): the rsl-rl contract, its reduction to the static MDP, moving
 targets, the extended observation, refusals, and a short real PPO run on the dynamic reduced model whose policy is
-refused at another control period and then run on the FE arm in time."""
+refused at another control period and then run on the FE arm in time, whose reported tips and errors are the FE
+arm's own (a static solve at the start, an independent replay of the logged commands after it)."""
 
 from __future__ import annotations
 
@@ -14,11 +15,14 @@ import torch
 from gymnasium.utils.env_checker import check_env
 from rsl_rl.env import VecEnv
 
+from fidelity_levels import PCCModel
 from fidelity_levels.reduced import ReducedModel
 from fidelity_levels.reduced_time import ModalLaw, ReducedTimeConfig, ReducedTimeModel
-from fidelity_levels.time_fe import Effects
+from fidelity_levels.time_fe import Effects, replay
 from softarm_fem.errors import SoftarmInputError
-from training.config import EnvConfig, ModelConfig, PPOConfig, RandomisationConfig, TrainConfig
+from softarm_fem.fe_model import ArmFEModel
+from tests.factories import tiny_time_train_config
+from training.config import EnvConfig, RandomisationConfig
 from training.gym_env import SoftArmReachEnv
 from training.mdp import Tasks
 from training.policy import load_policy
@@ -175,25 +179,13 @@ def test_the_gymnasium_env_runs_the_same_mdp_in_time(spec):
 
 
 # ---------------------------------------------------------------------------------------------------- training
-TRAIN = TrainConfig(
-    env=dataclasses.replace(
-        TIME, num_envs=64, episode_length=12, task_pool_size=256, task_pool_refresh=32, state_dtype="float32"
-    ),
-    actor=ModelConfig(hidden_dims=(32, 32)),
-    critic=ModelConfig(hidden_dims=(32, 32)),
-    ppo=PPOConfig(num_mini_batches=4),
-    total_env_steps=64 * 24 * 4,
-    eval_interval=2,
-    eval_targets_per_payload=4,
-    seed=0,
-)
+TRAIN = tiny_time_train_config(env={"observation": "extended"})
 
 
 @pytest.fixture(scope="module")
 def timed_run(model, tmp_path_factory):
     torch.set_num_threads(1)
-    return train(model, dataclasses.replace(TRAIN, env=dataclasses.replace(TRAIN.env, observation="extended")),
-                 tmp_path_factory.mktemp("rrl_time"))  # fmt: skip
+    return train(model, TRAIN, tmp_path_factory.mktemp("rrl_time"))
 
 
 def test_a_short_ppo_run_on_the_dynamic_reduced_model(timed_run, model):
@@ -219,21 +211,41 @@ def test_the_policy_trained_in_time_runs_on_the_fe_arm_in_time(timed_run, model)
     from validation.studies.evaluation.in_time.episodes import Episode, run_episode
 
     spec = model.spec
+    payload = 0.1  # [kg]
     policy = load_policy(timed_run.directory, spec)
     tasks = policy.mdp(model.static, spec, control_period=PERIOD).tasks_for(
-        torch.tensor([[0.03, 0.02, -0.30]]), torch.tensor([0.1])
+        torch.tensor([[0.03, 0.02, -0.30]]), torch.tensor([payload])
     )
     n = 3
     episode = Episode(
-        task="points", trajectory="test", point=0, payload=0.1, controller="rrl", plant="fem_time", effects=Effects(),
-        control_hz=1 / PERIOD, targets=np.repeat(tasks.targets.double().numpy(), n + 1, 0),
+        task="points", trajectory="test", point=0, payload=payload, controller="rrl", plant="fem_time",
+        effects=Effects(), control_hz=1 / PERIOD, targets=np.repeat(tasks.targets.double().numpy(), n + 1, 0),
         ik=np.repeat(tasks.start_pressures.double().numpy(), n + 1, 0),
         start=tasks.start_pressures[0].double().numpy(), seed=0, policy_dir=str(timed_run.directory),
         env=policy.config.env,
     )  # fmt: skip
     result = run_episode(spec, episode)
-    assert result.failure is None and np.all(np.isfinite(result.errors))
+    assert result.failure is None
     assert not np.allclose(result.commands[1:], result.commands[0])  # the policy acted
+    # The FE arm's true tip, computed here without the episode loop. The bound both comparisons must meet is the
+    # Newton tolerance of the FE solves (relative residual 1e-9: ~1e-9 m on a 0.3 m arm); where both take the same
+    # Newton path, as here, they agree to rounding (observed: 0 m at the start, 2e-16 m in time).
+    fe = ArmFEModel(spec)
+    # the start is the arm at rest: the static FE equilibrium at the start pressures, from a static model
+    np.testing.assert_allclose(result.tips[0], fe.solve(episode.start, payload).tip, rtol=0, atol=1e-9)
+    # every later tip is the FE arm in time's state after the commands the episode logged: a fresh plant replays
+    # them from the same rest (`replay`, checked against static solves in tests/fidelity_levels/test_time_fe.py; it
+    # has no sensor, which moves no true tip), with the same integrator steps
+    fe_tips = replay(spec, result.commands, result.times, payload)
+    np.testing.assert_allclose(result.tips, fe_tips, rtol=0, atol=1e-9)
+    # the reported error is the distance from the target to that FE tip (not to the measured, noisy, late one)
+    np.testing.assert_allclose(result.errors, np.linalg.norm(episode.targets - fe_tips, axis=1), rtol=0, atol=1e-9)
+    # a wrong tip fails by far more than that: the PCC tip of the same commands (no weight; observed 12 mm off),
+    # and the static FE solve at the held command, which the arm in time still lags behind (observed 0.5 mm)
+    pcc = PCCModel(spec).tip_position(result.commands, np.full(n + 1, payload))
+    assert np.linalg.norm(pcc - fe_tips, axis=1).min() > 1e-3
+    held = np.stack([fe.solve(u, payload).tip for u in result.commands[1:]])
+    assert np.linalg.norm(held - fe_tips[1:], axis=1).min() > 1e-5
     with pytest.raises(SoftarmInputError, match="evaluate it at 10 Hz"):
         run_episode(spec, dataclasses.replace(episode, control_hz=5.0))
 
