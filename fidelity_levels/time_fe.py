@@ -110,12 +110,9 @@ class TimeFEPlant:
     ) -> None:
         self.spec = spec
         self.effects = effects or Effects()
-        period = spec.control.period if control_period is None else control_period
-        if isinstance(period, bool) or not isinstance(period, int | float) or not 0 < period < math.inf:
-            raise SoftarmInputError(f"control period {period!r} s must be a finite number > 0 s")
+        self.control_period = _control_period(spec, control_period)
         if isinstance(step_size, bool) or not isinstance(step_size, int | float) or not 0 < step_size < math.inf:
             raise SoftarmInputError(f"integrator step {step_size!r} s must be a finite number > 0 s")
-        self.control_period = float(period)
         self.substeps = max(1, math.ceil(self.control_period / step_size - 1e-9))
         self.step_size = float(step_size)
         e = self.effects
@@ -201,9 +198,18 @@ class TimeFEPlant:
 class TimeFEBatch:
     """The time plant for a batch of rollouts: row i is always its own `TimeFEPlant` (as `TaskwiseFE` for statics).
 
+    The FE level in time (`fidelity_levels.protocol.TimePlant` on numpy arrays, `name = "fem_time"`).
+
     Args:
         spec, settings, effects, step_size, control_period: as `TimeFEPlant`.
+
+    Attributes:
+        spec: the arm.
+        control_period: seconds per control step [s].
+        plants: one `TimeFEPlant` per row of the last reset.
     """
+
+    name = "fem_time"  # the level's name (`fidelity_levels.make_level`, reports)
 
     def __init__(
         self,
@@ -213,6 +219,7 @@ class TimeFEBatch:
         step_size: float = DEFAULT_TIME_STEP,
         control_period: float | None = None,
     ) -> None:
+        self.control_period = _control_period(spec, control_period)
         self._make = lambda: TimeFEPlant(spec, settings, effects, step_size, control_period)
         self.plants: list[TimeFEPlant] = []
         self.spec = spec
@@ -238,6 +245,14 @@ class TimeFEBatch:
         return np.stack([o.measured for o in out]), np.stack([o.tip for o in out])
 
 
+def _control_period(spec: ArmSpec, control_period: float | None) -> float:
+    """`control_period` [s], or the arm's `control.period` for None, checked."""
+    period = spec.control.period if control_period is None else control_period
+    if isinstance(period, bool) or not isinstance(period, int | float) or not 0 < period < math.inf:
+        raise SoftarmInputError(f"control period {period!r} s must be a finite number > 0 s")
+    return float(period)
+
+
 def replay(
     spec: ArmSpec,
     pressures: np.ndarray,
@@ -248,7 +263,7 @@ def replay(
     step_size: float = DEFAULT_TIME_STEP,
 ) -> np.ndarray:
     """The true tips of a logged experiment in time: a series of commands, as a measurement file holds a step
-    response (validation.studies.measurements).
+    response (validation.studies.measurements.format).
 
     The arm starts at rest in static equilibrium under the first row's pressures (its tip is that static pose, the
     creep relaxed); row i > 0's pressures are the command held from row i - 1's time until row i's. The sensor is

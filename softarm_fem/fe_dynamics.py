@@ -79,10 +79,8 @@ class ArmDynamics:
             SolverNotConvergedError: the static equilibrium did not converge.
         """
         m = self.model
-        p, mass = m._check(pressures, payload)
-        pos, rot, _ = m._reference(p)
-        tip_mass = (mass + self.spec.tip_mass) if m.settings.payload else 0.0
-        chain = m._new_chain(pos, rot, m._sections(p, self.tau), tip_mass=tip_mass)
+        p = self.spec.validate_pressures(np.asarray(pressures, dtype=float).reshape(1, -1))[0]
+        chain = m.build_chain(p, payload, self.tau)
         chain.solve_static()
         self._chain = chain
         self._stepper = TimeStepper(chain, self.step_size, self.spectral_radius, from_rest=True)
@@ -124,7 +122,7 @@ class ArmDynamics:
                 stepper.set_reference(pos[k], rot[k], lengths[k], coords[k])
                 self._pressures = p[k]
                 if np.max(np.abs(stretch[k] / self._section_stretch - 1.0)) > SECTION_STRETCH_TOLERANCE:
-                    self._chain.set_sections(m._sections(p[k], self.tau, stretch=stretch[k]))
+                    self._chain.set_sections(m.sections(p[k], self.tau, stretch=stretch[k]))
                     self._section_stretch = stretch[k]
             stepper.advance(float(t[k]) - stepper.time)
             tips[k] = self.tip()

@@ -20,7 +20,7 @@ Modelling choices (each one moves the answer; they are explicit here and switcha
 - Damping for dynamic runs: Kelvin-Voigt on the bending/torsion rates, m = tau (EI, GJ) kappa_dot, with
   tau = 2 zeta / omega_1 so that the first bending mode of the unloaded straight arm has the spec's damping ratio
   zeta (stiffness-proportional: higher modes are damped more). Exudyn's GE beam ignores a section damping
-  matrix, so `BeamChain` adds a rotational damper per element (see `BeamChain._add_dampers`).
+  matrix, so `BeamChain` adds a rotational damper per element (see `beam.build.add_damper`).
 """
 
 from __future__ import annotations
@@ -101,7 +101,7 @@ class ArmFEModel:
         self._element_part = self._part[1:]
         self._last_input: tuple[np.ndarray, float] | None = None  # (pressures, payload) of the last solution
         self._memo: OrderedDict[tuple[bytes, float], FESolution] = OrderedDict()  # recent inputs, oldest first
-        self.chain = self._new_chain(pos, rot, self._sections(zero), tip_mass=0.0)
+        self.chain, self._payload_handle = self._new_chain(pos, rot, self._sections(zero), tip_mass=0.0)
 
     # -------------------------------------------------------------------------------------------- geometry
     def _reference(self, pressures: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -135,21 +135,45 @@ class ArmFEModel:
         }
         return [per_part[PARTS[p]] for p in self._element_part]
 
-    def sections(self, pressures: np.ndarray) -> list[BeamSection]:
-        """The element sections of the arm at gauge pressures (6,) [Pa], base to tip (no damping)."""
+    def sections(
+        self, pressures: np.ndarray, damping_time: float = 0.0, stretch: np.ndarray | None = None
+    ) -> list[BeamSection]:
+        """The element sections of the arm at gauge pressures (6,) [Pa], base to tip.
+
+        Args:
+            pressures: gauge chamber pressures (6,) [Pa], within the spec's bounds.
+            damping_time: Kelvin-Voigt time constant of the bending and torsion rates [s] (0: no damping).
+            stretch: the chamber stretches (6,) [-] of `pressures` if already computed (`references`).
+        """
         p = self.spec.validate_pressures(np.asarray(pressures, dtype=float).reshape(1, -1))[0]
-        return self._sections(p)
+        return self._sections(p, damping_time, stretch)
 
     def weight(self, pressures: np.ndarray) -> np.ndarray:
         """Total gravity load [N], shape (3,), of the arm (silicone and connector, no payload) at gauge pressures
         (6,) [Pa], as Exudyn assembles it on a fresh chain of this model (the model's own state is untouched)."""
         p = self.spec.validate_pressures(np.asarray(pressures, dtype=float).reshape(1, -1))[0]
         pos, rot, _ = self._reference(p)
-        return self._new_chain(pos, rot, self._sections(p), tip_mass=0.0).gravity_load()
+        return self._new_chain(pos, rot, self._sections(p), tip_mass=0.0)[0].gravity_load()
 
-    def _new_chain(self, pos: np.ndarray, rot: np.ndarray, sections: list[BeamSection], tip_mass: float) -> BeamChain:
+    def build_chain(self, pressures: np.ndarray, payload: float = 0.0, damping_time: float = 0.0) -> BeamChain:
+        """A new, unsolved chain of the arm on the stress-free reference of gauge pressures (6,) [Pa], as the model
+        builds its own: the element sections at those pressures (Kelvin-Voigt damped with `damping_time` [s]),
+        gravity, and the payload [kg] plus the spec's tip mass as a point mass at the tip (when `settings.payload`).
+        For dynamics and eigen-analyses; the model's own chain is untouched.
+
+        Raises:
+            SoftarmInputError: pressures out of bounds / NaN, or payload negative / NaN / above `max_payload`.
+        """
+        p, m = self._check(pressures, payload)
+        pos, rot, _ = self._reference(p)
+        tip_mass = (m + self.spec.tip_mass) if self.settings.payload else 0.0
+        return self._new_chain(pos, rot, self._sections(p, damping_time), tip_mass=tip_mass)[0]
+
+    def _new_chain(
+        self, pos: np.ndarray, rot: np.ndarray, sections: list[BeamSection], tip_mass: float
+    ) -> tuple[BeamChain, int]:
         """A chain on the reference nodes (N, 3) [m] and frames (N, 3, 3) with the payload force (set per solve) and a
-        tip point mass [kg]; damping, if any, comes with the sections."""
+        tip point mass [kg], and the handle of that force; damping, if any, comes with the sections."""
         s = self.settings
         chain = BeamChain(
             pos,
@@ -159,10 +183,10 @@ class ArmFEModel:
             gravity=self._gravity if s.gravity else np.zeros(3),
             settings=s.static_solver(),
         )
-        self._payload_handle = chain.add_force(-1, [0.0, 0.0, 0.0])
+        handle = chain.add_force(-1, [0.0, 0.0, 0.0])
         if tip_mass > 0:
             chain.add_point_mass(-1, tip_mass)
-        return chain
+        return chain, handle
 
     # --------------------------------------------------------------------------------------------- statics
     def _check(self, pressures: np.ndarray, payload: float) -> tuple[np.ndarray, float]:
@@ -379,12 +403,8 @@ class ArmFEModel:
         if any(b <= a for a, b in zip(times[:-1], times[1:], strict=True)):
             raise ValueError(f"schedule times {times[:-1]} s must increase and stay below duration {duration} s")
         checked = [self._check(p, payload) for _, p in schedule]
-        m = checked[0][1]
         tau = self.damping_time()
-        p0 = checked[0][0]
-        pos, rot, _ = self._reference(p0)
-        tip_mass = (m + self.spec.tip_mass) if self.settings.payload else 0.0
-        chain = self._new_chain(pos, rot, self._sections(p0, tau), tip_mass=tip_mass)
+        chain = self.build_chain(checked[0][0], checked[0][1], tau)
         chain.solve_static()
         stepper = TimeStepper(chain, step_size)
         all_t, all_x = [0.0], [chain.node_position(-1)]
@@ -406,10 +426,7 @@ class ArmFEModel:
         The payload (plus tip mass) is a point mass at the tip. Bending modes of the symmetric section come in
         near-degenerate pairs; all values are returned, lowest first.
         """
-        p, m = self._check(pressures, payload)
-        pos, rot, _ = self._reference(p)
-        tip_mass = (m + self.spec.tip_mass) if self.settings.payload else 0.0
-        chain = self._new_chain(pos, rot, self._sections(p), tip_mass=tip_mass)
+        chain = self.build_chain(pressures, payload)
         chain.solve_static()
         return chain.eigenfrequencies(count)
 

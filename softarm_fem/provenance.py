@@ -19,11 +19,14 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from softarm_fem.errors import DamagedFileError, SoftarmInputError
+
+if TYPE_CHECKING:
+    from softarm_fem.spec import ArmSpec
 
 PACKAGES = (
     "softarm", "exudyn", "numpy", "scipy", "torch", "rsl-rl-lib", "tensordict", "gymnasium", "onnx", "onnxruntime",
@@ -198,7 +201,7 @@ class ArtifactKind:
     digest: bool = False  # its metadata records `metadata_sha256`, a digest of every other entry (then required)
 
 
-def artifact_header(spec: Any, kind: ArtifactKind) -> dict[str, Any]:
+def artifact_header(spec: ArmSpec, kind: ArtifactKind) -> dict[str, Any]:
     """The header entries of a new artifact of `kind` made for the arm `spec` (without `metadata_sha256`)."""
     return {"kind": kind.kind, "format": kind.format, "spec_hash": spec.spec_hash, "spec_name": spec.name}
 
@@ -209,7 +212,7 @@ def with_digest(meta: Mapping[str, Any]) -> dict[str, Any]:
     return {**body, "metadata_sha256": json_digest(body)}
 
 
-def check_artifact(meta: Any, spec: Any, kind: ArtifactKind, path: str | Path) -> None:
+def check_artifact(meta: object, spec: ArmSpec | None, kind: ArtifactKind, path: str | Path) -> None:
     """Refuse an artifact whose header is not that of a `kind` artifact made for the arm `spec`.
 
     Checked in this order, so the message names the first thing wrong: `kind`, `format`, `metadata_sha256` (for a

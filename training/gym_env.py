@@ -9,17 +9,24 @@ the MDP in time of `training.time_env` on a batch of one arm.
 
 from __future__ import annotations
 
-from typing import Any
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
 import torch
 from gymnasium import spaces
 
+from fidelity_levels.protocol import FidelityLevel, TimePlant
 from fidelity_levels.registry import make_level
+from softarm_fem.errors import SoftarmInputError
 from training.config import EnvConfig
 from training.mdp import ACTION_DIM, ReachMDP, Tasks, TorchPrior, torch_plant
 from training.time_env import TimeEpisodes, time_mdp
+
+if TYPE_CHECKING:
+    from fidelity_levels.reduced_time import ReducedTimeModel
+    from softarm_fem.spec import ArmSpec
 
 
 class SoftArmReachEnv(gym.Env):
@@ -31,43 +38,60 @@ class SoftArmReachEnv(gym.Env):
     hit its bound.
 
     Args:
-        level: A fidelity level object, or its name (see `make_level`).
+        level: A fidelity level object (static, or ``reduced_time`` with ``cfg.control_period`` its period), or its
+            name (see `make_level`).
         cfg: The MDP config (``num_envs`` is ignored: this is one environment).
         spec: The arm (kept as ``self.arm``); defaults to ``level.spec``, or to the default arm for a level name.
         prior: IK prior override; defaults to PCC IK for ``cfg.prior == "ik"``.
-        reduced_path: Reduced-model artifact for ``level="reduced"``.
+        artifact: The calibrated model's artifact for ``level="reduced"`` or ``level="reduced_time"``.
         render_mode: Unused (no rendering); accepted for the gymnasium API.
+
+    Raises:
+        SoftarmInputError: the MDP in time on a level other than ``reduced_time``, or the static MDP on a level in
+            time.
     """
 
     metadata: dict[str, Any] = {"render_modes": []}
 
     def __init__(
         self,
-        level: Any = "pcc",
+        level: FidelityLevel | ReducedTimeModel | str = "pcc",
         cfg: EnvConfig | None = None,
-        spec: Any = None,
+        spec: ArmSpec | None = None,
         prior: TorchPrior | None = None,
-        reduced_path: str | None = None,
+        artifact: str | Path | None = None,
         render_mode: str | None = None,
     ) -> None:
         super().__init__()
-        if isinstance(level, str):
-            if spec is None:
-                from softarm_fem.spec import default_arm
+        from fidelity_levels.reduced_time import ReducedTimeModel
 
-                spec = default_arm()
-            level = make_level(level, spec, reduced_path)
-        self.level = level
+        built: FidelityLevel | TimePlant[Any]
+        if isinstance(level, str):
+            from softarm_fem.spec import default_arm
+
+            built = make_level(level, default_arm() if spec is None else spec, artifact)
+        else:
+            built = level
+        self.level = built
         # Not `self.spec`: gymnasium reserves that name for the registration's EnvSpec.
-        self.arm = level.spec if spec is None else spec
+        self.arm = built.spec if spec is None else spec
         self.cfg = EnvConfig() if cfg is None else cfg
         self.render_mode = render_mode
         self._episodes: TimeEpisodes | None = None
         if self.cfg.in_time:
-            self.mdp = time_mdp(level, self.cfg, self.arm, prior, "cpu", torch.float64)
-            self._episodes = TimeEpisodes(level, self.mdp)
+            if not isinstance(built, ReducedTimeModel):
+                raise SoftarmInputError(
+                    f"EnvConfig.control_period = {self.cfg.control_period:g} s is the MDP in time: it runs on the "
+                    f"level in time 'reduced_time', not on {getattr(built, 'name', type(built).__name__)!r}"
+                )
+            self.mdp = time_mdp(built, self.cfg, self.arm, prior, "cpu", torch.float64)
+            self._episodes = TimeEpisodes(built, self.mdp)
+        elif isinstance(built, TimePlant):
+            raise SoftarmInputError(
+                f"level {built.name!r} is in time: set EnvConfig.control_period to its {built.control_period:g} s"
+            )
         else:
-            self.mdp = ReachMDP(self.arm, self.cfg, torch_plant(level), prior, "cpu", torch.float64)
+            self.mdp = ReachMDP(self.arm, self.cfg, torch_plant(built), prior, "cpu", torch.float64)
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(self.cfg.obs_dim,), dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(ACTION_DIM,), dtype=np.float32)
         self._generator = torch.Generator(device="cpu")

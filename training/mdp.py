@@ -21,13 +21,16 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
 import torch
 
 from training.config import EnvConfig
 from training.reward import reaching_reward
+
+if TYPE_CHECKING:
+    from softarm_fem.spec import ArmSpec
 
 OBS_DIM = 13
 """Observation size of the paper's set: tip (3), target - tip (3), payload (1), pressures (6)."""
@@ -40,7 +43,25 @@ TorchPrior = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
 """``prior(targets (B, 3) [m], payload (B,) [kg]) -> pressures (B, 6) [Pa]`` on tensors."""
 
 
-def torch_plant(level: Any) -> TorchPlant:
+@runtime_checkable
+class TorchTipMap(Protocol):
+    """A static tip map in torch: the part of a `fidelity_levels.protocol.TorchLevel` that `torch_plant` calls."""
+
+    def tip_position_torch(self, pressures: torch.Tensor, payload: torch.Tensor) -> torch.Tensor:
+        """Tip positions (B, 3) [m] for pressures (B, 6) [Pa] and payload (B,) [kg]."""
+        ...
+
+
+@runtime_checkable
+class TipMap(Protocol):
+    """A static tip map in numpy: the part of a `fidelity_levels.protocol.FidelityLevel` that `torch_plant` calls."""
+
+    def tip_position(self, pressures: np.ndarray, payload: np.ndarray) -> np.ndarray:
+        """Tip positions (B, 3) [m] for pressures (B, 6) [Pa] and payload (B,) [kg]."""
+        ...
+
+
+def torch_plant(level: TorchTipMap | TipMap) -> TorchPlant:
     """A tensor forward map for any fidelity level.
 
     Torch levels (`fidelity_levels.protocol.TorchLevel`: ``pcc``, ``reduced``) are used directly and stay on the
@@ -48,12 +69,12 @@ def torch_plant(level: Any) -> TorchPlant:
     to the input's device and dtype.
 
     Args:
-        level: An object with ``tip_position_torch`` or ``tip_position`` (the fidelity protocol).
+        level: A fidelity level, or any object with ``tip_position_torch`` or ``tip_position``.
 
     Returns:
         ``plant(pressures (B, 6) [Pa], payload (B,) [kg]) -> tip (B, 3) [m]``.
     """
-    if hasattr(level, "tip_position_torch"):
+    if isinstance(level, TorchTipMap):
 
         def torch_level_plant(pressures: torch.Tensor, payload: torch.Tensor) -> torch.Tensor:
             # Environments never differentiate through the plant; a level with trainable parameters (the reduced
@@ -70,7 +91,7 @@ def torch_plant(level: Any) -> TorchPlant:
     return plant
 
 
-def pcc_prior(spec: Any) -> TorchPrior:
+def pcc_prior(spec: ArmSpec) -> TorchPrior:
     """The RRL prior: batched, bounded PCC inverse kinematics (`fidelity_levels.PCCModel.inverse_torch`).
 
     The PCC model ignores the payload, which is exactly the model error the residual policy learns to correct.
@@ -170,7 +191,7 @@ class ReachMDP:
 
     def __init__(
         self,
-        spec: Any,
+        spec: ArmSpec,
         cfg: EnvConfig,
         plant: TorchPlant,
         prior: TorchPrior | None = None,

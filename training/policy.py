@@ -27,7 +27,7 @@ from __future__ import annotations
 import json
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any, cast
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 import torch
@@ -37,7 +37,10 @@ from softarm_fem.errors import DamagedFileError, SoftarmInputError
 from softarm_fem.provenance import ArtifactKind, check_artifact, load_tensors, sha256_file
 from training.config import TrainConfig, config_from_dict, to_rsl_rl_dict
 from training.evaluation import RolloutResult, rollout
-from training.mdp import ACTION_DIM, OBS_DIM, ReachMDP, Tasks, TorchPrior, torch_plant
+from training.mdp import ACTION_DIM, OBS_DIM, ReachMDP, Tasks, TipMap, TorchPrior, TorchTipMap, torch_plant
+
+if TYPE_CHECKING:
+    from softarm_fem.spec import ArmSpec
 
 POLICY_FORMAT = "softarm-policy/3"  # 3: the shared artifact header, a digest of policy.json, config.json hashed
 """Version tag of the policy directory layout (``policy.json["format"]``)."""
@@ -98,8 +101,8 @@ class TrainedPolicy:
 
     def mdp(
         self,
-        level: Any,
-        spec: Any,
+        level: TorchTipMap | TipMap,
+        spec: ArmSpec,
         prior: TorchPrior | None = None,
         device: str = "cpu",
         control_period: float | None = None,
@@ -159,14 +162,14 @@ TRAINING_RUN = ArtifactKind("policy", POLICY_FORMAT, "training run", "trained", 
 """config.json of a run directory (rewritten at every resume, so it carries no digest of its own)."""
 
 
-def check_arm(meta: dict[str, Any], spec: Any, directory: Path | str, kind: ArtifactKind = POLICY_ARTIFACT) -> None:
+def check_arm(meta: dict[str, Any], spec: ArmSpec, directory: Path | str, kind: ArtifactKind = POLICY_ARTIFACT) -> None:
     """Raise `SoftarmInputError` unless `meta` is a policy.json (or, with `TRAINING_RUN`, a config.json) of this
     format, unedited, trained for the arm `spec`."""
     name = "policy.json" if kind is POLICY_ARTIFACT else "config.json"
     check_artifact(meta, spec, kind, Path(directory) / name)
 
 
-def load_policy(directory: str | Path, spec: Any, device: str = "cpu") -> TrainedPolicy:
+def load_policy(directory: str | Path, spec: ArmSpec, device: str = "cpu") -> TrainedPolicy:
     """Load the final policy of a training run for the arm `spec`.
 
     Args:

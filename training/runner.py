@@ -25,7 +25,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, TYPE_CHECKING, Any, TypeAlias
 
 import torch
 
@@ -48,6 +48,14 @@ from training.mdp import Tasks, TorchPrior
 from training.policy import POLICY_ARTIFACT, TRAINING_RUN, actor_fn, check_arm, export_onnx, onnx_max_abs_diff
 from training.time_env import SoftArmTimeVecEnv
 from training.vec_env import SoftArmVecEnv
+
+if TYPE_CHECKING:  # the levels are imported by whoever builds one
+    from fidelity_levels.protocol import FidelityLevel
+    from fidelity_levels.reduced_time import ReducedTimeModel
+    from softarm_fem.spec import ArmSpec
+
+    TrainLevel: TypeAlias = FidelityLevel | ReducedTimeModel
+    """What `train` trains on: a static level (a `TorchLevel` in practice), or the reduced model in time."""
 
 TrainEnv = SoftArmVecEnv | SoftArmTimeVecEnv
 """The environments `train` runs: the static MDP, or the MDP in time."""
@@ -141,7 +149,7 @@ def _close_writer(runner: Any) -> None:
         writer.close()
 
 
-def level_artifact(level: Any) -> dict[str, Any] | None:
+def level_artifact(level: TrainLevel) -> dict[str, Any] | None:
     """What identifies the artifact behind a level (a calibrated reduced model: its metadata digest), or None for a
     level that is fully defined by the arm (pcc)."""
     meta = getattr(level, "metadata", None)
@@ -150,27 +158,32 @@ def level_artifact(level: Any) -> dict[str, Any] | None:
     return {"kind": str(getattr(level, "name", "?")), "sha256": meta["metadata_sha256"]}
 
 
-def level_name_of(level: Any) -> str:
+def level_name_of(level: TrainLevel) -> str:
     """The name a level is recorded under (``pcc``, ``reduced``, ``reduced_time``, ...)."""
     return str(getattr(level, "name", type(level).__name__))
 
 
-def make_env(level: Any, cfg: TrainConfig, spec: Any, prior: TorchPrior | None, device: str) -> TrainEnv:
+def make_env(level: TrainLevel, cfg: TrainConfig, spec: ArmSpec, prior: TorchPrior | None, device: str) -> TrainEnv:
     """The training environments for `level`: in time for a level in time (``cfg.env.control_period`` must then be
     its control period), else static.
 
     Raises:
-        SoftarmInputError: a level in time with the static MDP, or the MDP in time on a static level.
+        SoftarmInputError: a level in time with the static MDP, or the MDP in time on a static level or on a level
+            in time other than the reduced model in time (`SoftArmVecEnv` refuses it).
     """
-    in_time = hasattr(level, "control_period") and hasattr(level, "step")
+    from fidelity_levels.protocol import TimePlant
+    from fidelity_levels.reduced_time import ReducedTimeModel
+
+    in_time = isinstance(level, TimePlant)
     if in_time != cfg.env.in_time:
         what = "is in time" if in_time else "is static"
         raise SoftarmInputError(
             f"level {level_name_of(level)!r} {what}, but EnvConfig.control_period = {cfg.env.control_period}: "
             "a level in time trains with its control period, a static level with control_period None"
         )
-    make = SoftArmTimeVecEnv if in_time else SoftArmVecEnv
-    return make(level, cfg.env, spec=spec, prior=prior, device=device, seed=cfg.seed)
+    if isinstance(level, ReducedTimeModel):
+        return SoftArmTimeVecEnv(level, cfg.env, spec=spec, prior=prior, device=device, seed=cfg.seed)
+    return SoftArmVecEnv(level, cfg.env, spec=spec, prior=prior, device=device, seed=cfg.seed)
 
 
 def _check_stop_at_mm(stop_at_mm: float | None) -> None:
@@ -180,7 +193,7 @@ def _check_stop_at_mm(stop_at_mm: float | None) -> None:
 
 # ------------------------------------------------------------------------------------------------ the directory
 def _resolve_resume(
-    cfg: TrainConfig, directory: Path, spec: Any, level_name: str, artifact: dict[str, Any] | None
+    cfg: TrainConfig, directory: Path, spec: ArmSpec, level_name: str, artifact: dict[str, Any] | None
 ) -> None:
     """Refuse to continue a run made for another arm, level, level artifact or config (only the budget may grow)."""
     saved = json.loads((directory / "config.json").read_text())
@@ -201,7 +214,7 @@ def _resolve_resume(
 
 
 def _open_run(
-    directory: Path, cfg: TrainConfig, spec: Any, level: Any, level_name: str, resume: bool, device: str
+    directory: Path, cfg: TrainConfig, spec: ArmSpec, level: TrainLevel, level_name: str, resume: bool, device: str
 ) -> ResumePoint | None:
     """Check that `directory` may be (re)used and pick the checkpoint to resume from (None: start afresh)."""
     if (directory / "config.json").exists():
@@ -219,7 +232,7 @@ def _open_run(
     return point
 
 
-def _run_record(spec: Any, level: Any, level_name: str, cfg: TrainConfig, device: str) -> dict[str, Any]:
+def _run_record(spec: ArmSpec, level: TrainLevel, level_name: str, cfg: TrainConfig, device: str) -> dict[str, Any]:
     """What produced the run (arm, level and its artifact, prior, seed, device, package versions)."""
     return {
         **artifact_header(spec, POLICY_ARTIFACT),
@@ -373,11 +386,11 @@ def _write_records(result: TrainResult, record: dict[str, Any], final_sha256: st
 
 
 def train(
-    level: Any,
+    level: TrainLevel,
     cfg: TrainConfig,
     out_dir: str | Path,
     *,
-    spec: Any = None,
+    spec: ArmSpec | None = None,
     device: str = "cpu",
     resume: bool = False,
     prior: TorchPrior | None = None,

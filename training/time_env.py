@@ -16,7 +16,7 @@ payload that differs from the observed one).
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import torch
 from rsl_rl.env import VecEnv
@@ -28,11 +28,16 @@ from training.evaluation import PolicyFn, RolloutResult
 from training.mdp import ACTION_DIM, ReachMDP, TaskPool, Tasks, TimeObservation, TorchPrior, torch_plant
 from training.reward import REWARD_TERMS
 
+if TYPE_CHECKING:  # the levels are imported by whoever builds one
+    from fidelity_levels.protocol import TimePlant
+    from fidelity_levels.reduced_time import ReducedTimeModel
+    from softarm_fem.spec import ArmSpec
+
 PERIOD_TOLERANCE = 1e-9
 """Relative difference [-] under which two control periods are the same."""
 
 
-def check_period(cfg: EnvConfig, plant: Any) -> None:
+def check_period(cfg: EnvConfig, plant: TimePlant[Any]) -> None:
     """Refuse a plant in time whose control period is not the MDP's."""
     period = float(plant.control_period)
     if cfg.control_period is None or abs(period - cfg.control_period) > PERIOD_TOLERANCE * period:
@@ -43,7 +48,14 @@ def check_period(cfg: EnvConfig, plant: Any) -> None:
         )
 
 
-def time_mdp(plant: Any, cfg: EnvConfig, spec: Any, prior: TorchPrior | None, device: Any, dtype: Any) -> ReachMDP:
+def time_mdp(
+    plant: ReducedTimeModel,
+    cfg: EnvConfig,
+    spec: ArmSpec,
+    prior: TorchPrior | None,
+    device: torch.device | str,
+    dtype: torch.dtype | None,
+) -> ReachMDP:
     """The MDP in time on `plant`: its forward map (tasks, moving targets) is the plant's static map."""
     check_period(cfg, plant)
     return ReachMDP(spec, cfg, torch_plant(plant.static), prior, device, dtype)
@@ -59,7 +71,7 @@ class TimeEpisodes:
         randomise: Apply ``mdp.cfg.randomisation`` (training); False: the nominal arm (evaluation).
     """
 
-    def __init__(self, plant: Any, mdp: ReachMDP, randomise: bool = True) -> None:
+    def __init__(self, plant: ReducedTimeModel, mdp: ReachMDP, randomise: bool = True) -> None:
         self.plant = plant
         self.mdp = mdp
         self.cfg = mdp.cfg
@@ -120,7 +132,7 @@ class TimeEpisodes:
 
 @torch.inference_mode()
 def time_rollout(
-    policy: PolicyFn, plant: Any, mdp: ReachMDP, tasks: Tasks, steps: int | None = None, seed: int = 0
+    policy: PolicyFn, plant: ReducedTimeModel, mdp: ReachMDP, tasks: Tasks, steps: int | None = None, seed: int = 0
 ) -> RolloutResult:
     """One deterministic episode per task on the nominal `plant` in time (a batch of len(tasks) arms).
 
@@ -169,10 +181,10 @@ class SoftArmTimeVecEnv(VecEnv):
 
     def __init__(
         self,
-        level: Any,
+        level: ReducedTimeModel,
         cfg: EnvConfig,
         *,
-        spec: Any = None,
+        spec: ArmSpec | None = None,
         prior: TorchPrior | None = None,
         device: torch.device | str = "cpu",
         dtype: torch.dtype | None = None,

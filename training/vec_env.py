@@ -18,7 +18,7 @@ a sensor) is `training.time_env.SoftArmTimeVecEnv`.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING
 
 import torch
 from rsl_rl.env import VecEnv
@@ -30,8 +30,12 @@ from training.evaluation import PolicyFn, RolloutResult, rollout
 from training.mdp import ACTION_DIM, ReachMDP, TaskPool, Tasks, TorchPrior, torch_plant
 from training.reward import REWARD_TERMS
 
+if TYPE_CHECKING:  # the levels are imported by whoever builds one
+    from fidelity_levels.protocol import FidelityLevel
+    from softarm_fem.spec import ArmSpec
 
-def _move_level(level: Any, device: torch.device) -> Any:
+
+def _move_level(level: FidelityLevel, device: torch.device) -> FidelityLevel:
     """`level.to(device)` where the level supports it (it may return itself or a copy)."""
     if hasattr(level, "to"):
         moved = level.to(device)
@@ -56,10 +60,10 @@ class SoftArmVecEnv(VecEnv):
 
     def __init__(
         self,
-        level: Any,
+        level: FidelityLevel,
         cfg: EnvConfig,
         *,
-        spec: Any = None,
+        spec: ArmSpec | None = None,
         prior: TorchPrior | None = None,
         device: torch.device | str = "cpu",
         dtype: torch.dtype | None = None,

@@ -145,7 +145,7 @@ def _train_residual(
     torch.manual_seed(cfg.seed)
     with torch.no_grad():
         target = tip - model.physics_tip_torch(p, m)  # (N, 3) [m]
-        x = model._features(p, m).float()
+        x = model.features(p, m).float()
     scale = target[train].std(0).clamp_min(1e-6)
     model.residual_scale.copy_(scale)
     y = (target / scale).float()

@@ -149,11 +149,13 @@ class ReducedModel(nn.Module):
     def residual_torch(self, pressures: torch.Tensor, payload: torch.Tensor) -> torch.Tensor:
         """The learned residual (B, 3) [m], in the dtype of `pressures`."""
         dtype = pressures.dtype
-        x = self._features(pressures, payload)
+        x = self.features(pressures, payload)
         w_dtype = next(self.mlp.parameters()).dtype
         return self.mlp(x.to(w_dtype)).to(dtype) * self.residual_scale.to(dtype)
 
-    def _features(self, pressures: torch.Tensor, payload: torch.Tensor) -> torch.Tensor:
+    def features(self, pressures: torch.Tensor, payload: torch.Tensor) -> torch.Tensor:
+        """The residual network's input (B, 7) [-]: pressures (B, 6) [Pa] mapped from their bounds to [-1, 1] and
+        payload (B,) [kg] from [0, `config.payload_scale`] to [-1, 1], in the dtype of `pressures`."""
         dtype = pressures.dtype
         p = (pressures - self.p_lower.to(dtype)) / self.p_span.to(dtype) * 2.0 - 1.0
         m = payload.to(dtype)[:, None] / self.config.payload_scale * 2.0 - 1.0

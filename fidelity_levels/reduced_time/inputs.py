@@ -55,7 +55,8 @@ def relax(p: torch.Tensor, w: torch.Tensor, dts: list[float], tau: float | torch
     held at w [Pa] (B, 6).
 
     dp/dt = clip((w - p) / tau, -R, R): a ramp at R while |w - p| > R tau, then e(t) = e_1 exp(-(t - t_ramp) / tau)
-    (`softarm_fem.actuation._relax`, term by term; the times are scalars, so every operation is on (B, 6) tensors).
+    (`softarm_fem.actuation.actuation_step_response` after its dead time, term by term; the times are scalars, so
+    every operation is on (B, 6) tensors).
     `tau` [s]: one float (>= 0; 0: the rate limit alone), or a tensor per row (B, 1) or (B, 6), each > 0.
     """
     e = w - p

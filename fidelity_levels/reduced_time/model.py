@@ -17,8 +17,10 @@ import torch
 
 from softarm_fem.errors import SoftarmInputError
 from softarm_fem.fe_dynamics import DEFAULT_TIME_STEP
+from softarm_fem.spec import ArmSpec
 
 from ..reduced import ReducedModel
+from ..time_fe import Effects
 from .config import ReducedTimeConfig, RowVariation
 from .inputs import TorchActuation, TorchCreep
 from .modes import ModalLaw, bending_matrix, propagator
@@ -29,6 +31,8 @@ _BENDING = [1, 2, 4, 5]  # module coordinates that the modes move (bending x, y 
 
 class ReducedTimeModel:
     """A batch of arms in time: static reduced map + low-order modes + actuation, creep and sensor.
+
+    The reduced level in time (`fidelity_levels.protocol.TimePlant` on torch tensors, `name = "reduced_time"`).
 
     Usage: `reset(pressures, payload)`, then `step(commands)` once per control period. `reset(..., variation=...)`
     randomises the arm per row (`RowVariation`) until the next reset.
@@ -97,7 +101,7 @@ class ReducedTimeModel:
         """Chamber pressures at the current time [Pa]. Shape: (B, 6)."""
         return self._act.pressures
 
-    def with_effects(self, effects: Any) -> ReducedTimeModel:
+    def with_effects(self, effects: Effects) -> ReducedTimeModel:
         """The same calibrated model with other effects (a new, un-reset model)."""
         return ReducedTimeModel(self.static, self.law, replace(self.config, effects=effects))
 
@@ -346,7 +350,7 @@ class ReducedTimeModel:
     def load(
         cls,
         path: str | Path,
-        spec: Any,
+        spec: ArmSpec,
         config: ReducedTimeConfig | None = None,
         map_location: str = "cpu",
         static_path: str | Path | None = None,

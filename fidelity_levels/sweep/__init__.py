@@ -32,7 +32,7 @@ directory), `workers` (the chunk task and its warm plant), `executors` (serial, 
 """
 
 from .design import SampleDesign, design_samples
-from .driver import SweepStats, generate_dataset, run_sweep
+from .driver import SweepProgress, SweepStats, generate_dataset, run_sweep
 from .executors import DRIVER_POLL_S, SerialExecutor, make_executor
 from .manifest import FORMAT_VERSION, PlantFactory, build_manifest, plant_source_digest, settings_to_dict
 from .store import SweepDataset, SweepResult, atomic_write_json, atomic_write_npz
@@ -45,6 +45,7 @@ __all__ = [
     "SampleDesign",
     "SerialExecutor",
     "SweepDataset",
+    "SweepProgress",
     "SweepResult",
     "SweepStats",
     "atomic_write_json",

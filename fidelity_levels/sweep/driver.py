@@ -21,6 +21,11 @@ from .manifest import PlantFactory, build_manifest
 from .store import SweepDataset, SweepResult
 from .workers import default_plant_factory, solve_chunk
 
+SweepProgress = Callable[[str, int, int], None]
+"""``progress(dataset, done, total)``: the dataset folder's name and how many of the `total` samples [-] that this
+call solves are solved; called before the first chunk (done 0) and after each chunk is stored. The CLI draws it as
+a progress bar (`validation.cli`)."""
+
 
 @dataclass(frozen=True)
 class SweepStats:
@@ -43,7 +48,7 @@ def run_sweep(
     design: SampleDesign | dict[str, Any] | None = None,
     executor: cf.Executor | None = None,
     chunk_size: int = 128,
-    progress: bool = True,
+    progress: SweepProgress | None = None,
     on_chunk: Callable[[int], None] | None = None,
     max_in_flight: int = 256,
 ) -> tuple[SweepResult, SweepStats]:
@@ -59,7 +64,8 @@ def run_sweep(
         design: the sample design that produced the inputs, recorded in the manifest.
         executor: where chunks run; None = `make_executor()` (local pool, one worker per core).
         chunk_size: samples per task [-].
-        progress: show a rich progress bar.
+        progress: told how far the sweep is (`SweepProgress`); None: nothing is reported. (A bool, the former
+            flag for a progress bar drawn here, reports nothing: the bar is the caller's.)
         on_chunk: called with each chunk index after it is stored (hooks for reports and tests).
         max_in_flight: chunks submitted but not yet stored, at most (keep it a few times the worker count).
 
@@ -87,7 +93,9 @@ def run_sweep(
     if todo:
         with contextlib.ExitStack() as stack:
             ex = executor if executor is not None else stack.enter_context(make_executor())
-            worker_seconds = _drive(ds, spec, settings, plant_factory, ex, todo, progress, on_chunk, max_in_flight)
+            # callers not yet moved to the callback still pass the old bool: it reports nothing
+            report = progress if callable(progress) else None
+            worker_seconds = _drive(ds, spec, settings, plant_factory, ex, todo, report, on_chunk, max_in_flight)
     stats = SweepStats(
         solved_chunks=len(todo),
         solved_samples=sum(ds.chunk_slice(k).stop - ds.chunk_slice(k).start for k in todo),
@@ -104,7 +112,7 @@ def _drive(
     plant_factory: PlantFactory,
     ex: cf.Executor,
     todo: list[int],
-    progress: bool,
+    progress: SweepProgress | None,
     on_chunk: Callable[[int], None] | None,
     max_in_flight: int,
 ) -> float:
@@ -112,7 +120,8 @@ def _drive(
     pending: dict[cf.Future, int] = {}
     queue = list(reversed(todo))
     worker_seconds = 0.0
-    bar = _progress(progress)
+    total = sum(_len(ds.chunk_slice(k)) for k in todo)
+    done_samples = 0
 
     def submit() -> None:
         while queue and len(pending) < max_in_flight:
@@ -121,20 +130,22 @@ def _drive(
             pending[ex.submit(solve_chunk, spec, settings, plant_factory, ds.pressures[sl], ds.payload[sl])] = k
 
     try:
-        with bar:
-            task = bar.add_task(f"FE sweep {ds.root.name}", total=sum(_len(ds.chunk_slice(k)) for k in todo))
+        if progress is not None:
+            progress(ds.root.name, 0, total)
+        submit()
+        while pending:
+            done, _ = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
+            for fut in done:
+                k = pending.pop(fut)
+                result = fut.result()
+                worker_seconds += float(result.pop("seconds")[0])
+                ds.write_chunk(k, result)
+                done_samples += _len(ds.chunk_slice(k))
+                if progress is not None:
+                    progress(ds.root.name, done_samples, total)
+                if on_chunk is not None:
+                    on_chunk(k)
             submit()
-            while pending:
-                done, _ = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
-                for fut in done:
-                    k = pending.pop(fut)
-                    result = fut.result()
-                    worker_seconds += float(result.pop("seconds")[0])
-                    ds.write_chunk(k, result)
-                    bar.advance(task, _len(ds.chunk_slice(k)))
-                    if on_chunk is not None:
-                        on_chunk(k)
-                submit()
     except BaseException:
         for fut in pending:
             fut.cancel()
@@ -144,19 +155,6 @@ def _drive(
 
 def _len(sl: slice) -> int:
     return sl.stop - sl.start
-
-
-def _progress(enabled: bool) -> Any:
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-
-    return Progress(
-        TextColumn("{task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeRemainingColumn(),
-        disable=not enabled,
-        transient=True,
-    )
 
 
 def generate_dataset(
@@ -170,7 +168,7 @@ def generate_dataset(
     plant_factory: PlantFactory = default_plant_factory,
     executor: cf.Executor | None = None,
     chunk_size: int = 128,
-    progress: bool = True,
+    progress: SweepProgress | None = None,
 ) -> tuple[SweepResult, SweepStats]:
     """`design_samples` then `run_sweep`: create, resume or reuse the dataset of a design at `root`."""
     pressures, payload = design_samples(spec, design, anchors, anchor_payload)

@@ -5,13 +5,12 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Sequence
-from typing import Any
 
 import exudyn as exu
 import numpy as np
 from exudyn import itemInterface as ei
 
-from . import build, solver
+from . import build, solver, stepping
 from .config import FORMULATIONS, BeamSection, Formulation, StaticSolverSettings
 from .predictors import (
     deformation_displacement,
@@ -219,7 +218,8 @@ class BeamChain:
         stiff = max(max(sec.EA, sec.GA) for sec in self.sections)
         return max(self.settings.absolute_tolerance, self.settings.stiffness_residual_floor * stiff)
 
-    def _assemble(self) -> None:
+    def assemble(self) -> None:
+        """Assemble the Exudyn system (once; every solve does it first): no load or mass can be added afterwards."""
         if self._assembled:
             return
         self.mbs.Assemble()
@@ -236,7 +236,9 @@ class BeamChain:
         q[self._node_index(node_values.shape[1])] = node_values
         return q
 
-    def _simulation_settings(self, load_steps: int, adaptive: bool, **newton) -> exu.SimulationSettings:
+    def simulation_settings(self, load_steps: int = 1, adaptive: bool = False, **newton) -> exu.SimulationSettings:
+        """Fresh Exudyn settings of a solve of this chain (`solver.simulation_settings` with its tolerances): the base
+        of its static, dynamic and modal solves."""
         return solver.simulation_settings(
             self.settings, self._absolute_tolerance(), self._has_moments, load_steps, adaptive, **newton
         )
@@ -248,14 +250,14 @@ class BeamChain:
         With gravity and point masses only (no point forces set), this is the total weight m g of the model, so a
         mass-conservation check compares it with the physical mass. The chain's state is left as it was.
         """
-        self._assemble()
+        self.assemble()
         n2 = len(self.mbs.systemData.GetODE2Coordinates(configuration=exu.ConfigurationType.Current))
-        rhs = solver.ode2_rhs(self.mbs, self._simulation_settings(1, False), self._cold_start(n2))
+        rhs = solver.ode2_rhs(self.mbs, self.simulation_settings(1, False), self._cold_start(n2))
         return np.array([rhs[self._coord_index + k].sum() for k in range(3)])
 
     def node_state(self) -> tuple[np.ndarray, np.ndarray]:
         """Current node positions (N+1, 3) [m] and frames (N+1, 3, 3) of the last converged state."""
-        self._assemble()
+        self.assemble()
         q = np.asarray(self.mbs.systemData.GetODE2Coordinates(configuration=exu.ConfigurationType.Current))
         total = self._ref_coords + q[self._node_index(self._ref_coords.shape[1])]
         pos = total[:, :3]
@@ -270,7 +272,7 @@ class BeamChain:
 
     def node_position(self, node: int) -> np.ndarray:
         """Current position (3,) [m] of one node (cheaper than `node_state` for a tip read in a time loop)."""
-        self._assemble()
+        self.assemble()
         k = self._check_node(node)
         q = self.mbs.systemData.GetODE2Coordinates(configuration=exu.ConfigurationType.Current)
         i = int(self._coord_index[k])
@@ -307,7 +309,7 @@ class BeamChain:
             raise ValueError(f"new reference must have shapes {self._ref_pos.shape} and {self._ref_rot.shape}")
         if not (close(positions[0], self._ref_pos[0], 1e-12) and close(rotations[0], self._ref_rot[0], 1e-10)):
             raise ValueError("the clamped node 0 must keep its reference pose")
-        self._assemble()
+        self.assemble()
         old = self._ref_coords
         lengths = arc_lengths(positions, rotations) if lengths is None else np.asarray(lengths, dtype=float)
         # a copy of given coordinates: the quaternion flip below writes into it
@@ -395,7 +397,7 @@ class BeamChain:
         Raises:
             SolverNotConvergedError: no attempt converged; the state is reset to the last converged one.
         """
-        self._assemble()
+        self.assemble()
         warm = self.settings.warm_start if warm is None else warm
         t0 = time.perf_counter()
         sd = self.mbs.systemData
@@ -411,7 +413,7 @@ class BeamChain:
         total_it = 0
         residual = float("nan")
         for a in attempts:
-            ss = self._simulation_settings(
+            ss = self.simulation_settings(
                 a.load_steps, a.adaptive, modified=a.modified, max_iterations=a.max_iterations, numerical=a.numerical
             )
             ok, it, residual = solver.run_attempt(self.mbs, self._static_solver, a, ss)
@@ -443,7 +445,7 @@ class BeamChain:
             load_steps=a.load_steps,
             analytic=not a.numerical,
             force_residual=solver.equilibrium_residual(
-                self.mbs, self._static_solver, self._simulation_settings(1, False)
+                self.mbs, self._static_solver, self.simulation_settings(1, False)
             ),
         )
 
@@ -471,29 +473,21 @@ class BeamChain:
         """
         if not (duration > 0 and step_size > 0 and math.isfinite(duration) and math.isfinite(step_size)):
             raise ValueError(f"duration {duration} s and step size {step_size} s must be positive and finite")
-        self._assemble()
-        sd = self.mbs.systemData
-        # the stub's list[list[float]]: Exudyn takes arrays for the state vectors too
-        state: list[Any] = sd.GetSystemState(configuration=exu.ConfigurationType.Current)
-        if from_rest:
-            state[1] = np.zeros_like(np.asarray(state[1]))
-        sd.SetSystemState(systemStateList=state, configuration=exu.ConfigurationType.Initial)
         nodes = [self._check_node(n) for n in record_nodes]
-        ss = self._simulation_settings(1, False)
-        solver.dynamic_settings(ss, duration, step_size, spectral_radius)
+        ss = stepping.start_time_integration(self, duration, step_size, spectral_radius, from_rest)
         return solver.integrate_implicit(self.mbs, ss, lambda: self.node_state()[0][nodes])
 
     # -------------------------------------------------------------------------------------------- eigenvalues
     def eigenfrequencies(self, count: int = 3) -> np.ndarray:
         """Undamped eigenfrequencies [Hz] of the chain linearised at its current state, lowest first, shape (count,)
         (Exudyn's `ComputeODE2Eigenvalues`, the constraints projected out)."""
-        self._assemble()
-        return solver.eigenfrequencies(self.mbs, self._simulation_settings(1, False), count)
+        self.assemble()
+        return solver.eigenfrequencies(self.mbs, self.simulation_settings(1, False), count)
 
     def damped_modes(self, count: int = 1) -> tuple[np.ndarray, np.ndarray]:
         """Damped frequencies [Hz] and damping ratios [-] of the lowest `count` modes at the current state."""
-        self._assemble()
-        return solver.damped_modes(self.mbs, self._simulation_settings(1, False), count)
+        self.assemble()
+        return solver.damped_modes(self.mbs, self.simulation_settings(1, False), count)
 
 
 __all__ = ["BeamChain"]

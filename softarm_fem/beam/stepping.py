@@ -1,4 +1,5 @@
-"""`TimeStepper`: a persistent implicit time integration of a `BeamChain`, advanced interval by interval.
+"""`TimeStepper`: a persistent implicit time integration of a `BeamChain`, advanced interval by interval; and
+`start_time_integration`, the start of every time integration of a chain (`BeamChain.run_dynamic` too).
 
 `BeamChain.run_dynamic` builds and initialises an Exudyn solver for every call (~2 ms on the default arm, more than
 an implicit step costs). A controller in the loop changes the actuation (the chain's stress-free reference) at
@@ -31,6 +32,28 @@ _MAX_STEPS = 10**8  # steps of one stepper (Exudyn counts them in an int32)
 _STATES = (exu.ConfigurationType.Current, exu.ConfigurationType.StartOfStep, exu.ConfigurationType.Initial)
 
 
+def start_time_integration(
+    chain: BeamChain, end_time: float, step_size: float, spectral_radius: float = 0.8, from_rest: bool = False
+) -> exu.SimulationSettings:
+    """Make the chain's current state the initial state of an implicit time integration and return its settings.
+
+    Assembles the chain, copies its current state to Exudyn's initial state (with zero velocities if `from_rest`,
+    else the current ones) and completes the chain's settings for generalized-alpha steps of `step_size` [s] up to
+    `end_time` [s] with high-frequency spectral radius `spectral_radius` [-] (`solver.dynamic_settings`).
+    `BeamChain.run_dynamic` and `TimeStepper` start from it.
+    """
+    chain.assemble()
+    sd = chain.mbs.systemData
+    # the stub's list[list[float]]: Exudyn takes arrays for the state vectors too
+    state: list[Any] = sd.GetSystemState(configuration=exu.ConfigurationType.Current)
+    if from_rest:
+        state[1] = np.zeros_like(np.asarray(state[1]))
+    sd.SetSystemState(systemStateList=state, configuration=exu.ConfigurationType.Initial)
+    ss = chain.simulation_settings()
+    solver.dynamic_settings(ss, end_time, step_size, spectral_radius)
+    return ss
+
+
 class TimeStepper:
     """Implicit generalized-alpha integration of a chain, kept alive between intervals.
 
@@ -59,24 +82,17 @@ class TimeStepper:
             raise ValueError(f"spectral radius {spectral_radius} is outside [0, 1]")
         if chain.formulation != "ge_beam":
             raise ValueError("time stepping uses the GE beam (formulation 'ge_beam')")
-        chain._assemble()
+        # the end time is moved per interval; Exudyn takes its step from end time / number of steps (an int32)
+        ss = start_time_integration(chain, _MAX_STEPS * step_size, step_size, spectral_radius, from_rest)
         self.chain = chain
         self.step_size = float(step_size)
-        mbs, sd = chain.mbs, chain.mbs.systemData
-        state: list[Any] = sd.GetSystemState(configuration=exu.ConfigurationType.Current)
-        if from_rest:
-            state[1] = np.zeros_like(np.asarray(state[1]))
-        sd.SetSystemState(systemStateList=state, configuration=exu.ConfigurationType.Initial)
-        ss = chain._simulation_settings(1, False)
-        # the end time is moved per interval; Exudyn takes its step from end time / number of steps (an int32)
-        solver.dynamic_settings(ss, _MAX_STEPS * step_size, step_size, spectral_radius)
         ss.timeIntegration.newton.numericalDifferentiation.forODE2 = False  # analytic Jacobian, once per step
         ss.timeIntegration.newton.relativeTolerance = float(relative_tolerance)
         ss.timeIntegration.reuseConstantMassMatrix = False  # the mass per length follows the actuation
         self._ss = ss
         self._solver = exu.MainSolverImplicitSecondOrder()
         # exudyn's stub declares the solver methods without `self`: each call reads as one argument too many
-        self._solver.InitializeSolver(mbs, ss)  # type: ignore[call-arg, misc]
+        self._solver.InitializeSolver(chain.mbs, ss)  # type: ignore[call-arg, misc]
         self._time = 0.0
 
     @property
@@ -133,4 +149,4 @@ class TimeStepper:
         return np.asarray(self.chain.mbs.systemData.GetODE2Coordinates_t(configuration=exu.ConfigurationType.Current))
 
 
-__all__ = ["TimeStepper"]
+__all__ = ["TimeStepper", "start_time_integration"]

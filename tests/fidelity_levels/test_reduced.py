@@ -55,6 +55,19 @@ def test_is_a_torch_level_and_follows_dtype():
     np.testing.assert_allclose(model.tip_position(p64.detach().numpy(), m.double().numpy()), tip.detach().numpy())
 
 
+def test_features_map_the_bounds_and_the_payload_scale_to_minus_one_and_one():
+    model = ReducedModel(SPEC)
+    lower, upper = (torch.as_tensor(b) for b in SPEC.pressure_bounds)
+    scale = model.config.payload_scale
+    x = model.features(
+        torch.stack([lower, upper, 0.5 * (lower + upper)]), torch.tensor([0.0, scale, 0.5 * scale], dtype=torch.float64)
+    )
+    assert x.shape == (3, 7) and x.dtype == torch.float64
+    expected = torch.tensor([[-1.0] * 7, [1.0] * 7, [0.0] * 7], dtype=torch.float64)
+    torch.testing.assert_close(x, expected, rtol=0, atol=1e-15)
+    assert model.features(lower[None].float(), torch.zeros(1)).dtype == torch.float32  # the pressures' dtype
+
+
 def test_without_gravity_it_is_exactly_pcc():
     weightless = dataclasses.replace(SPEC, mounting=dataclasses.replace(SPEC.mounting, gravity=(0.0, 0.0, 0.0)))
     model = ReducedModel(weightless, ReducedConfig(residual=False))
@@ -110,7 +123,6 @@ def _analytic_dataset(tmp_path, n=400, seed=0):
         design=None,
         executor=SerialExecutor(),
         chunk_size=100,
-        progress=False,
     )[0]
 
 
@@ -294,7 +306,6 @@ def test_beats_pcc_by_10x_on_held_out_fe_samples(tmp_path):
         SampleDesign(n_sobol=96, seed=0),
         executor=SerialExecutor(),
         chunk_size=48,
-        progress=False,
     )
     held, _ = generate_dataset(
         tmp_path / "held",
@@ -302,7 +313,6 @@ def test_beats_pcc_by_10x_on_held_out_fe_samples(tmp_path):
         SampleDesign(n_sobol=12, payload_levels=(0.0, 0.3), seed=1),
         executor=SerialExecutor(),
         chunk_size=48,
-        progress=False,
     )
     assert train.n_failed == 0 and held.n_failed == 0  # the default arm converges everywhere in its bounds
     model, _ = fit_reduced(SPEC, train, ReducedConfig(steps=300, physics_fit_samples=96, hidden=(32, 32)))

@@ -88,7 +88,6 @@ def _sweep(root, executor=None, **kw):
         design=DESIGN,
         executor=executor if executor is not None else SerialExecutor(),
         chunk_size=64,
-        progress=False,
         **kw,
     )
 
@@ -166,6 +165,27 @@ def test_interrupted_sweep_resumes_to_the_uninterrupted_result(tmp_path):
     assert resumed.manifest_hash == reference.manifest_hash
 
 
+def test_progress_counts_the_samples_this_call_solves(tmp_path):
+    root = tmp_path / "ds"
+
+    def interrupt(k: int) -> None:
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        _sweep(root, on_chunk=interrupt)  # one chunk stored
+    calls: list[tuple[str, int, int]] = []
+    resumed, stats = _sweep(root, progress=lambda *call: calls.append(call))
+    todo = stats.solved_samples
+    assert 0 < todo < resumed.n_samples  # the resumed call solves what is missing, not the whole dataset
+    assert calls[0] == ("ds", 0, todo) and calls[-1] == ("ds", todo, todo)
+    assert len(calls) == 1 + stats.solved_chunks  # the start, then once per stored chunk
+    done = [c[1] for c in calls]
+    assert all(b > a for a, b in zip(done, done[1:], strict=False)) and {c[2] for c in calls} == {todo}
+    calls.clear()
+    _sweep(root, progress=lambda *call: calls.append(call))
+    assert calls == []  # a finished dataset solves nothing and reports nothing
+
+
 def test_finished_dataset_is_never_rewritten(tmp_path):
     root = tmp_path / "ds"
     first, _ = _sweep(root)
@@ -192,7 +212,6 @@ def test_mismatched_manifest_is_refused(tmp_path):
             design=DESIGN,
             executor=SerialExecutor(),
             chunk_size=64,
-            progress=False,
         )
     with pytest.raises(ValueError, match="fe_settings.compliance"):
         run_sweep(
@@ -205,7 +224,6 @@ def test_mismatched_manifest_is_refused(tmp_path):
             design=DESIGN,
             executor=SerialExecutor(),
             chunk_size=64,
-            progress=False,
         )
     manifest = json.loads((root / "manifest.json").read_text())
     assert manifest["spec_hash"] == SPEC.spec_hash and manifest["seed"] == 3
@@ -242,7 +260,7 @@ def test_fe_datasets_are_byte_identical_resumed_pooled_and_serial(tmp_path):
     from fidelity_levels.sweep import default_plant_factory, solve_chunk
 
     p, m = design_samples(SPEC, SampleDesign(n_sobol=12, seed=5))
-    kw = dict(plant_factory=default_plant_factory, chunk_size=4, progress=False)
+    kw = dict(plant_factory=default_plant_factory, chunk_size=4)
     reference, _ = run_sweep(tmp_path / "ref", SPEC, p, m, executor=SerialExecutor(), **kw)
 
     def interrupt(k: int) -> None:
@@ -346,7 +364,7 @@ def test_bad_sweep_inputs_are_input_errors(tmp_path):
     from softarm_fem.errors import SoftarmInputError
 
     p, m = _inputs()
-    kw = dict(plant_factory=analytic_factory, settings=SETTINGS, executor=SerialExecutor(), progress=False)
+    kw = dict(plant_factory=analytic_factory, settings=SETTINGS, executor=SerialExecutor())
     with pytest.raises(SoftarmInputError, match="payload has 3 samples but pressures"):
         run_sweep(tmp_path / "a", SPEC, p, m[:3], **kw)
     with pytest.raises(SoftarmInputError, match="payload -100 g is not finite and >= 0 g"):

@@ -236,3 +236,31 @@ def test_force_residual_means_what_it_says():
     lower, upper = SPEC.pressure_bounds
     sols = m.solve_sequence(rng.uniform(lower, upper, (8, 6)), np.full(8, 0.2))
     assert all(0.0 <= s.force_residual < 1e-5 and s.tolerance == m.settings.relative_tolerance for s in sols)
+
+
+def test_build_chain_is_the_arm_the_model_solves():
+    """`build_chain` (the seam of the arm in time, `fe_dynamics`): the arm's weight plus the payload and tip mass
+    hanging at the tip, the model's equilibrium once solved, damping only when asked, the model's own chain alone."""
+    m = ArmFEModel(SPEC)
+    chain = m.build_chain(POSE, 0.3)
+    g = np.asarray(SPEC.mounting.gravity)
+    # the same Exudyn assembly as `weight`, plus the point mass: equal up to summation round-off (~1e-16 of 10 N)
+    np.testing.assert_allclose(chain.gravity_load(), m.weight(POSE) + (0.3 + SPEC.tip_mass) * g, rtol=0, atol=1e-13)
+    tip = chain.solve_static().tip
+    own = m.solve(POSE, 0.3).tip
+    assert np.array_equal(own, ArmFEModel(SPEC).solve(POSE, 0.3).tip)  # its own chain untouched: a fresh model's
+    # a point mass instead of the model's tip force: the same dead load on the same cold Newton path (observed:
+    # identical bits; 1e-12 m leaves room for round-off only, a missing payload would sag by centimetres)
+    assert np.linalg.norm(tip - own) < 1e-12
+    no_payload = ArmFEModel(SPEC, FESettings(payload=False))
+    np.testing.assert_allclose(no_payload.build_chain(POSE, 0.3).gravity_load(), no_payload.weight(POSE), atol=1e-13)
+    assert {s.damping_time for s in chain.sections} == {0.0}
+    assert {s.damping_time for s in m.build_chain(POSE, 0.3, damping_time=0.01).sections} == {0.01}
+    with pytest.raises(SoftarmInputError, match="payload 9 kg"):
+        m.build_chain(POSE, 9.0)
+
+
+def test_sections_take_the_damping_and_precomputed_stretches(model):
+    stretch = model.references(POSE[None, :])[2][0]
+    assert model.sections(POSE, 0.02, stretch=stretch) == model.sections(POSE, 0.02)
+    assert [replace(s, damping_time=0.0) for s in model.sections(POSE, 0.02)] == model.sections(POSE)

@@ -4,7 +4,9 @@ dynamic reduced model on FE transients)."""
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
+from collections.abc import Iterator
 from typing import TYPE_CHECKING
 
 from softarm_fem.errors import SoftarmInputError
@@ -21,12 +23,13 @@ from validation.defaults import CALIBRATE_DIR, REDUCED_ARTIFACT
 if TYPE_CHECKING:  # imported lazily at run time (rich and the calibration study are heavy)
     from rich.console import Console
 
-    from validation.studies.calibration import CalibrationResult
-    from validation.studies.calibration_time import DynamicCalibrationResult as CalibrationTimeResult
+    from fidelity_levels.sweep import SweepProgress
+    from validation.studies.calibration.in_time import DynamicCalibrationResult as CalibrationTimeResult
+    from validation.studies.calibration.static import CalibrationResult
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from validation.studies.calibration import CalibrationConfig
+    from validation.studies.calibration.static import CalibrationConfig
 
     d = CalibrationConfig()
     p = sub.add_parser("calibrate", help="generate FE datasets and fit the reduced model (physics + residual)")
@@ -61,7 +64,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from validation.studies.calibration import CalibrationConfig, run_calibration, write_outputs
+    from validation.studies.calibration.static import CalibrationConfig, run_calibration, write_outputs
 
     if args.dynamics:
         return run_dynamics(args)
@@ -84,19 +87,43 @@ def run(args: argparse.Namespace) -> int:
     )
     out = console()
     spec = arm_from_args(args)
-    result = run_calibration(
-        args.out,
-        spec,
-        cfg,
-        scheduler=args.scheduler,
-        workers=args.workers,
-        progress=not args.no_progress,
-        log=out.print,
-    )
+    with sweep_bars(out, enabled=not args.no_progress) as progress:
+        result = run_calibration(
+            args.out,
+            spec,
+            cfg,
+            scheduler=args.scheduler,
+            workers=args.workers,
+            progress=progress,
+            log=out.print,
+        )
     print_report(result, out)
     payload = write_outputs(result, args.out, args.json)
     out.print(f"report: {payload['figure']}, {args.out}/calibration.json")
     return 0
+
+
+@contextlib.contextmanager
+def sweep_bars(console: Console, enabled: bool = True) -> Iterator[SweepProgress | None]:
+    """The FE sweeps' progress (`fidelity_levels.sweep.SweepProgress`) as rich bars, one per sweep while it runs;
+    None when not `enabled`."""
+    if not enabled:
+        yield None
+        return
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TaskID, TextColumn, TimeRemainingColumn
+
+    columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn())
+    with Progress(*columns, console=console, transient=True) as bars:
+        tasks: dict[str, TaskID] = {}
+
+        def progress(dataset: str, done: int, total: int) -> None:
+            if dataset not in tasks:
+                tasks[dataset] = bars.add_task(f"FE sweep {dataset}", total=total)
+            bars.update(tasks[dataset], completed=done)
+            if done >= total:
+                bars.remove_task(tasks.pop(dataset))
+
+        yield progress
 
 
 def print_report(result: CalibrationResult, console: Console) -> None:
@@ -169,7 +196,7 @@ def add_dynamics_options(p: argparse.ArgumentParser) -> None:
 def run_dynamics(args: argparse.Namespace) -> int:
     """`softarm calibrate --dynamics`: fit, score, print the per-payload table, write the artifact and JSON."""
     from fidelity_levels.reduced_time import ReducedTimeFitConfig
-    from validation.studies.calibration_time import run_dynamic_calibration, write_outputs
+    from validation.studies.calibration.in_time import run_dynamic_calibration, write_outputs
 
     if args.scheduler is not None:
         check_scheduler(args.scheduler)
@@ -193,7 +220,7 @@ def print_dynamics_report(result: CalibrationTimeResult, console: Console) -> No
     """Held-out tip-trajectory MAE per payload: the quasi-static reduced model vs the dynamic one."""
     from rich.table import Table
 
-    from validation.studies.calibration_time import TARGET_MAE
+    from validation.studies.calibration.in_time import TARGET_MAE
     from validation.units import to_g, to_mm
 
     r = result.report

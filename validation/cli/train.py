@@ -9,10 +9,15 @@ from __future__ import annotations
 import argparse
 import dataclasses
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from softarm_fem.errors import SoftarmInputError
 from validation.cli._common import add_arm_option, add_json_option, arm_from_args, positive_float, positive_int
 from validation.defaults import REDUCED_ARTIFACT, REDUCED_TIME_ARTIFACT
+
+if TYPE_CHECKING:  # imported lazily at run time (the levels and the trainer are heavy)
+    from softarm_fem.spec import ArmSpec
+    from training.runner import TrainLevel
 
 DEFAULT_STEPS = 1_000_000
 """Default training budget [env steps, summed over environments]."""
@@ -81,18 +86,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _level(args: argparse.Namespace, spec):
-    from training.gym_env import make_level
+def _level(args: argparse.Namespace, spec: ArmSpec) -> TrainLevel:
+    """The training level the flags name (`fidelity_levels.make_level`), refused with the flag to fix."""
+    from fidelity_levels import make_level
 
     if args.level == "reduced_time":
-        from fidelity_levels.reduced_time import ReducedTimeModel
-
         if not (Path(args.reduced_time) / "metadata.json").is_file():
             raise SoftarmInputError(
                 f"no dynamic reduced model at {args.reduced_time}: run `softarm calibrate --dynamics` first or pass "
                 "--reduced-time PATH"
             )
-        return ReducedTimeModel.load(args.reduced_time, spec)
+        return make_level("reduced_time", spec, args.reduced_time)
     options = (
         ("--observation extended", args.observation != "paper"),
         ("--moving-target", args.moving_target),
@@ -115,6 +119,7 @@ def run(args: argparse.Namespace) -> int:
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
     from rich.table import Table
 
+    from fidelity_levels import TimePlant
     from softarm_fem.provenance import write_json
     from training.config import EnvConfig, RandomisationConfig, TrainConfig
     from training.runner import train
@@ -125,7 +130,7 @@ def run(args: argparse.Namespace) -> int:
     spec = arm_from_args(args)
     level = _level(args, spec)
     env = EnvConfig(prior=args.prior)
-    if args.level == "reduced_time":
+    if isinstance(level, TimePlant):
         env = dataclasses.replace(
             env,
             control_period=level.control_period,
