@@ -110,7 +110,7 @@ class TrainedPolicy:
         """The training MDP (observation builder, action law, reward) with `level` as the plant.
 
         Args:
-            level: Any fidelity level; numpy-only levels (``fem``) are wrapped by `training.mdp.torch_plant`.
+            level: any fidelity level; numpy-only levels (``fem``) are wrapped by `training.mdp.torch_plant`.
             spec: The arm (must be the one the policy was trained for).
             prior: IK prior override; defaults to PCC IK when the policy's prior is ``ik``.
             device: Torch device of the MDP's tensors.

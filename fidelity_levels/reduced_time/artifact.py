@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -45,6 +46,16 @@ REDUCED_TIME_ARTIFACT = ArtifactKind(
 )
 """The header a dynamic reduced-model artifact's metadata.json carries (`softarm_fem.provenance.check_artifact`)."""
 METADATA = "metadata.json"
+
+
+@dataclass(frozen=True)
+class ArtifactParts:
+    """What an artifact holds, checked: `ReducedTimeModel(static, law, config)` is the model it describes."""
+
+    static: ReducedModel  # the static reduced model it builds on
+    law: ModalLaw  # the modal law, on the requested device
+    config: ReducedTimeConfig  # form, substeps and control period of the artifact; the caller's effects
+    metadata: dict[str, Any]  # the artifact's metadata.json
 
 
 def save_artifact(
@@ -104,8 +115,8 @@ def load_artifact(
     config: ReducedTimeConfig | None = None,
     map_location: str = "cpu",
     static_path: str | Path | None = None,
-) -> ReducedTimeModel:
-    """Load the artifact `path` for the arm `spec`.
+) -> ArtifactParts:
+    """The checked parts of the artifact `path` for the arm `spec` (`ReducedTimeModel.load` builds the model).
 
     Args:
         path: artifact directory.
@@ -118,8 +129,6 @@ def load_artifact(
         SoftarmInputError: another arm, an edited artifact, or a static artifact that is missing or differs from the
             one the model was calibrated on.
     """
-    from .model import ReducedTimeModel
-
     meta = read_metadata(path, spec)
     static_dir = Path(static_path if static_path is not None else meta["static_artifact"])
     static_meta = read_static_metadata(static_dir, spec)
@@ -138,9 +147,15 @@ def load_artifact(
     except (KeyError, TypeError, ValueError) as exc:
         raise DamagedFileError(f"dynamic reduced-model artifact {path} is incomplete: {exc}") from None
     static = ReducedModel.load(static_dir, spec, map_location)
-    model = ReducedTimeModel(static, law.to(map_location), cfg)
-    model.metadata = meta
-    return model
+    return ArtifactParts(static, law.to(map_location), cfg, meta)
 
 
-__all__ = ["ARTIFACT_FORMAT", "METADATA", "REDUCED_TIME_ARTIFACT", "load_artifact", "read_metadata", "save_artifact"]
+__all__ = [
+    "ARTIFACT_FORMAT",
+    "METADATA",
+    "REDUCED_TIME_ARTIFACT",
+    "ArtifactParts",
+    "load_artifact",
+    "read_metadata",
+    "save_artifact",
+]

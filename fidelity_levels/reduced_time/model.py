@@ -21,6 +21,7 @@ from softarm_fem.spec import ArmSpec
 
 from ..reduced import ReducedModel
 from ..time_fe import Effects
+from .artifact import load_artifact, save_artifact
 from .config import ReducedTimeConfig, RowVariation
 from .inputs import TorchActuation, TorchCreep
 from .modes import ModalLaw, bending_matrix, propagator
@@ -342,8 +343,6 @@ class ReducedTimeModel:
     # ------------------------------------------------------------------------------------------------------------
     def save(self, path: str | Path, static_path: str | Path, metadata: dict[str, Any] | None = None) -> Path:
         """Write the artifact directory `path` (see `fidelity_levels.reduced_time.artifact`)."""
-        from .artifact import save_artifact
-
         return save_artifact(self, path, static_path, metadata)
 
     @classmethod
@@ -361,9 +360,10 @@ class ReducedTimeModel:
         Raises:
             SoftarmInputError: another arm, an edited artifact, or another static model.
         """
-        from .artifact import load_artifact
-
-        return load_artifact(path, spec, config, map_location, static_path)
+        parts = load_artifact(path, spec, config, map_location, static_path)
+        model = cls(parts.static, parts.law, parts.config)
+        model.metadata = parts.metadata
+        return model
 
 
 def _along_path(a0: torch.Tensor, a: torch.Tensor, x0: torch.Tensor, x1: torch.Tensor) -> torch.Tensor:

@@ -64,8 +64,7 @@ def run_sweep(
         design: the sample design that produced the inputs, recorded in the manifest.
         executor: where chunks run; None = `make_executor()` (local pool, one worker per core).
         chunk_size: samples per task [-].
-        progress: told how far the sweep is (`SweepProgress`); None: nothing is reported. (A bool, the former
-            flag for a progress bar drawn here, reports nothing: the bar is the caller's.)
+        progress: told how far the sweep is (`SweepProgress`); None: nothing is reported.
         on_chunk: called with each chunk index after it is stored (hooks for reports and tests).
         max_in_flight: chunks submitted but not yet stored, at most (keep it a few times the worker count).
 
@@ -93,9 +92,7 @@ def run_sweep(
     if todo:
         with contextlib.ExitStack() as stack:
             ex = executor if executor is not None else stack.enter_context(make_executor())
-            # callers not yet moved to the callback still pass the old bool: it reports nothing
-            report = progress if callable(progress) else None
-            worker_seconds = _drive(ds, spec, settings, plant_factory, ex, todo, report, on_chunk, max_in_flight)
+            worker_seconds = _drive(ds, spec, settings, plant_factory, ex, todo, progress, on_chunk, max_in_flight)
     stats = SweepStats(
         solved_chunks=len(todo),
         solved_samples=sum(ds.chunk_slice(k).stop - ds.chunk_slice(k).start for k in todo),

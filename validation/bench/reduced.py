@@ -35,11 +35,9 @@ def bench_reduced(quick: bool) -> dict[str, float]:
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         with make_executor() as ex:
-            run_sweep(Path(tmp) / "warm", spec, warm_p, warm_m, executor=ex, chunk_size=4, progress=False)
+            run_sweep(Path(tmp) / "warm", spec, warm_p, warm_m, executor=ex, chunk_size=4)
             startup = time.perf_counter() - t0
-            _, stats = run_sweep(
-                Path(tmp) / "bench", spec, pressures, payload, executor=ex, chunk_size=8, progress=False
-            )
+            _, stats = run_sweep(Path(tmp) / "bench", spec, pressures, payload, executor=ex, chunk_size=8)
     return {
         "reduced_forward_per_s": forward,
         "fe_samples_per_s": stats.solved_samples / stats.wall_seconds,

@@ -32,6 +32,7 @@ from fidelity_levels.reduced import FitReport, ReducedConfig, ReducedModel, fit_
 from fidelity_levels.sweep import (
     PlantFactory,
     SampleDesign,
+    SweepProgress,
     SweepResult,
     default_plant_factory,
     generate_dataset,
@@ -278,7 +279,7 @@ def run_calibration(
     scheduler: str | None = None,
     workers: int | None = None,
     plant_factory: PlantFactory = default_plant_factory,
-    progress: bool = True,
+    progress: SweepProgress | None = None,
     log: Any = print,
 ) -> CalibrationResult:
     """Generate (or reuse) the FE datasets, fit the reduced model, evaluate it, and save the artifact.
@@ -290,7 +291,7 @@ def run_calibration(
         scheduler: Dask scheduler address for the FE sweeps; None for the local process pool.
         workers: local pool size (default: one per core).
         plant_factory: the FE plant (the Exudyn FE model; tests may inject a cheap stand-in).
-        progress: progress bars.
+        progress: told how far each FE sweep is (the CLI draws progress bars with it); None: nothing.
         log: where progress lines go.
     """
     cfg = config or CalibrationConfig()
@@ -395,7 +396,7 @@ def _generate_datasets(
     scheduler: str | None,
     workers: int | None,
     plant_factory: PlantFactory,
-    progress: bool,
+    progress: SweepProgress | None,
     log: Any,
 ) -> _Datasets:
     """Solve (or resume, or reuse) the three FE datasets through one executor."""

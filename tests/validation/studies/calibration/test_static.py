@@ -47,9 +47,7 @@ TINY = CalibrationConfig(
 
 
 def test_calibration_workflow_writes_the_contract(tmp_path):
-    result = run_calibration(
-        tmp_path / "cal", SPEC, TINY, workers=1, plant_factory=_sag_factory, progress=False, log=lambda *_: None
-    )
+    result = run_calibration(tmp_path / "cal", SPEC, TINY, workers=1, plant_factory=_sag_factory, log=lambda *_: None)
     payload = write_outputs(result, tmp_path / "cal", tmp_path / "c.json")
     on_disk = json.loads((tmp_path / "c.json").read_text())
     assert on_disk == json.loads(json.dumps(payload))
@@ -74,9 +72,7 @@ def test_calibration_workflow_writes_the_contract(tmp_path):
     assert len(meta["dataset_manifest_hash"]) == 16 and meta["holdout"] == result.holdout
     assert meta["spec_hash"] == SPEC.spec_hash
     # rerunning reuses every dataset: no FE time is spent
-    again = run_calibration(
-        tmp_path / "cal", SPEC, TINY, workers=1, plant_factory=_sag_factory, progress=False, log=lambda *_: None
-    )
+    again = run_calibration(tmp_path / "cal", SPEC, TINY, workers=1, plant_factory=_sag_factory, log=lambda *_: None)
     assert again.fe_solved_samples == 0
     assert again.to_json()["holdout"] == on_disk["holdout"]
 
@@ -109,7 +105,7 @@ def test_calibrate_refuses_bad_flags(tmp_path, capsys):
 def test_default_calibration_meets_the_target(tmp_path):
     """The default `softarm calibrate` (minutes): below 1 mm held-out MAE at every payload (the README's claim), and
     the saved artifact carries the numbers that were reported."""
-    result = run_calibration(tmp_path / "cal", SPEC, progress=False, log=lambda *_: None)
+    result = run_calibration(tmp_path / "cal", SPEC, log=lambda *_: None)
     rows = result.to_json()
     for r in rows["holdout"]:
         assert r["mae_mm"] < TARGET_REDUCED_HOLDOUT_MM, r
