@@ -37,7 +37,7 @@ _NEEDS_ARTIFACT = {
     ),
     "reduced_time": (
         "the calibrated model in time (it needs a calibrated artifact: pass --reduced-time PATH; "
-        "`softarm calibrate --dynamics` writes one)"
+        "`softarm calibrate --in-time` writes one)"
     ),
 }
 
@@ -69,7 +69,7 @@ def make_level(
             "fem_time" (`TimeFEBatch`).
         spec: the arm.
         artifact: the calibrated model's artifact directory, needed for "reduced" (`softarm calibrate` writes it)
-            and "reduced_time" (`softarm calibrate --dynamics` writes it), ignored otherwise.
+            and "reduced_time" (`softarm calibrate --in-time` writes it), ignored otherwise.
         **options: per level (`LEVEL_OPTIONS`): pcc `ik_settings` (`IKSettings`); reduced `map_location` (torch
             device, default "cpu"); fem `settings` (`FESettings`) and `taskwise` (bool: one FE model per batch row,
             for rollouts); reduced_time `map_location` (torch device, default "cpu") and `config`

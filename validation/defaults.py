@@ -19,7 +19,7 @@ REDUCED_SUBDIR = "reduced"
 """The reduced-model artifact's folder inside a calibration folder."""
 
 REDUCED_TIME_SUBDIR = "reduced_time"
-"""The dynamic reduced-model artifact's folder inside a calibration folder (`softarm calibrate --dynamics`)."""
+"""The dynamic reduced-model artifact's folder inside a calibration folder (`softarm calibrate --in-time`)."""
 
 CALIBRATE_DIR = OUT_DIR / CALIBRATE_SUBDIR
 """Default output folder of `softarm calibrate`."""

@@ -41,7 +41,7 @@ REDUCED_TIME_ARTIFACT = ArtifactKind(
     format=ARTIFACT_FORMAT,
     title="dynamic reduced-model artifact",
     made="calibrated",
-    remedy="recalibrate with `softarm calibrate --dynamics`",
+    remedy="recalibrate with `softarm calibrate --in-time`",
     digest=True,
 )
 """The header a dynamic reduced-model artifact's metadata.json carries (`softarm_fem.provenance.check_artifact`)."""

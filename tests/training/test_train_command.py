@@ -45,4 +45,4 @@ def test_softarm_train_keeps_the_options_in_time_for_a_level_in_time(tmp_path, c
     assert "--moving-target belong to the MDP in time: add --level reduced_time" in capsys.readouterr().err
     argv = ["train", "--level", "reduced_time", "--reduced-time", str(tmp_path / "none"), "--out", str(tmp_path)]
     assert main(argv) == 2
-    assert "softarm calibrate --dynamics" in capsys.readouterr().err
+    assert "softarm calibrate --in-time" in capsys.readouterr().err

@@ -1,11 +1,12 @@
-"""`softarm calibrate`: FE datasets, the calibrated reduced model, and its held-out error report (`--dynamics`: the
-dynamic reduced model on FE transients)."""
+"""`softarm calibrate`: FE datasets, the calibrated reduced model, and its held-out error report (`--in-time`: the
+reduced model in time, fitted on FE transients)."""
 
 from __future__ import annotations
 
 import argparse
 import contextlib
 import dataclasses
+import sys
 from collections.abc import Iterator
 from typing import TYPE_CHECKING
 
@@ -57,7 +58,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--steps", type=positive_int, default=d.reduced.steps, help="Adam steps of the residual MLP")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
-    add_dynamics_options(p)
+    add_in_time_options(p)
     add_arm_option(p)
     add_json_option(p)
     p.set_defaults(func=run)
@@ -67,9 +68,11 @@ def run(args: argparse.Namespace) -> int:
     from validation.studies.calibration.static import CalibrationConfig, run_calibration, write_outputs
 
     if args.dynamics:
-        return run_dynamics(args)
+        print("softarm calibrate: --dynamics is deprecated and will be removed; use --in-time", file=sys.stderr)
+    if args.in_time or args.dynamics:
+        return run_in_time(args)
     if args.transients is not None or args.reduced is not None:
-        raise SoftarmInputError("--transients and --reduced belong to --dynamics; add --dynamics or leave them out")
+        raise SoftarmInputError("--transients and --reduced belong to --in-time; add --in-time or leave them out")
     if args.samples < 16:
         raise SoftarmInputError(f"--samples {args.samples} is too small: at least 16 FE samples are needed")
     if args.scheduler is not None:
@@ -169,32 +172,33 @@ def print_report(result: CalibrationResult, console: Console) -> None:
     )
 
 
-def add_dynamics_options(p: argparse.ArgumentParser) -> None:
-    """`--dynamics` and its options: the dynamic reduced model, fitted on FE transients about a static artifact."""
+def add_in_time_options(p: argparse.ArgumentParser) -> None:
+    """`--in-time` and its options: the reduced model in time, fitted on FE transients about a static artifact."""
     from fidelity_levels.reduced_time import ReducedTimeFitConfig
 
     d = ReducedTimeFitConfig()
     p.add_argument(
-        "--dynamics",
+        "--in-time",
         action="store_true",
-        help="fit the dynamic reduced model (modes, actuation, creep, sensor) on FE transients about --reduced",
+        help="fit the reduced model in time (modes, actuation, creep, sensor) on FE transients about --reduced",
     )
+    p.add_argument("--dynamics", action="store_true", help="deprecated spelling of --in-time")
     p.add_argument(
         "--reduced",
         metavar="DIR",
         default=None,
-        help=f"with --dynamics: the static reduced-model artifact (default {REDUCED_ARTIFACT})",
+        help=f"with --in-time: the static reduced-model artifact (default {REDUCED_ARTIFACT})",
     )
     p.add_argument(
         "--transients",
         type=positive_int,
         default=None,
-        help=f"with --dynamics: training FE transients (default {d.train.n}; held out: {d.holdout.n} per payload)",
+        help=f"with --in-time: training FE transients (default {d.train.n}; held out: {d.holdout.n} per payload)",
     )
 
 
-def run_dynamics(args: argparse.Namespace) -> int:
-    """`softarm calibrate --dynamics`: fit, score, print the per-payload table, write the artifact and JSON."""
+def run_in_time(args: argparse.Namespace) -> int:
+    """`softarm calibrate --in-time`: fit, score, print the per-payload table, write the artifact and JSON."""
     from fidelity_levels.reduced_time import ReducedTimeFitConfig
     from validation.studies.calibration.in_time import run_dynamic_calibration, write_outputs
 
@@ -210,14 +214,14 @@ def run_dynamics(args: argparse.Namespace) -> int:
     result = run_dynamic_calibration(
         args.out, spec, static, cfg, scheduler=args.scheduler, workers=args.workers, log=out.print
     )
-    print_dynamics_report(result, out)
+    print_in_time_report(result, out)
     write_outputs(result, args.out, args.json)
     out.print(f"artifact {result.artifact}; report {args.out}/calibration_time.json")
     return 0
 
 
-def print_dynamics_report(result: CalibrationTimeResult, console: Console) -> None:
-    """Held-out tip-trajectory MAE per payload: the quasi-static reduced model vs the dynamic one."""
+def print_in_time_report(result: CalibrationTimeResult, console: Console) -> None:
+    """Held-out tip-trajectory MAE per payload: the quasi-static reduced model vs the one in time."""
     from rich.table import Table
 
     from validation.studies.calibration.in_time import TARGET_MAE

@@ -24,7 +24,7 @@ DEFAULT_STEPS = 1_000_000
 DEFAULT_REDUCED = str(REDUCED_ARTIFACT)
 """Where `softarm calibrate` writes the reduced-model artifact by default."""
 DEFAULT_REDUCED_TIME = str(REDUCED_TIME_ARTIFACT)
-"""Where `softarm calibrate --dynamics` writes the dynamic reduced-model artifact by default."""
+"""Where `softarm calibrate --in-time` writes the dynamic reduced-model artifact by default."""
 LEVELS = ("reduced", "pcc", "reduced_time")
 """Training levels: the static reduced model, the PCC model, the dynamic reduced model (the MDP in time)."""
 
@@ -53,7 +53,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--reduced-time",
         metavar="PATH",
         default=DEFAULT_REDUCED_TIME,
-        help=f"with --level reduced_time: the model from softarm calibrate --dynamics (default {DEFAULT_REDUCED_TIME})",
+        help=f"with --level reduced_time: the model from softarm calibrate --in-time (default {DEFAULT_REDUCED_TIME})",
     )
     t = p.add_argument_group("the MDP in time (--level reduced_time)")
     t.add_argument(
@@ -93,7 +93,7 @@ def _level(args: argparse.Namespace, spec: ArmSpec) -> TrainLevel:
     if args.level == "reduced_time":
         if not (Path(args.reduced_time) / "metadata.json").is_file():
             raise SoftarmInputError(
-                f"no dynamic reduced model at {args.reduced_time}: run `softarm calibrate --dynamics` first or pass "
+                f"no dynamic reduced model at {args.reduced_time}: run `softarm calibrate --in-time` first or pass "
                 "--reduced-time PATH"
             )
         return make_level("reduced_time", spec, args.reduced_time)

@@ -1,4 +1,4 @@
-"""`softarm calibrate --dynamics`: FE transients -> the dynamic reduced model -> its held-out trajectory error.
+"""`softarm calibrate --in-time`: FE transients -> the dynamic reduced model -> its held-out trajectory error.
 
 Thin layer over `fidelity_levels.reduced_time.fit_reduced_time`: loads the static reduced model, runs the FE work on
 one executor, writes the artifact to `OUT/reduced_time/` and the numbers (mm, g) to `OUT/calibration_time.json`.
@@ -24,7 +24,7 @@ TARGET_MAE = 1e-3  # [m] held-out tip-trajectory MAE the dynamic model aims for,
 
 @dataclass(frozen=True)
 class DynamicCalibrationResult:
-    """What `softarm calibrate --dynamics` reports (SI inside; `to_json` converts to mm and g)."""
+    """What `softarm calibrate --in-time` reports (SI inside; `to_json` converts to mm and g)."""
 
     artifact: Path
     static_artifact: Path
