@@ -85,3 +85,14 @@ def test_a_missing_data_file_or_a_file_as_out_is_one_line(tmp_path, data_csv, ca
     assert line == f"softarm identify: error: measurement file {tmp_path / 'none.csv'} does not exist"
     line = _one_line_error(["identify", "--data", str(data_csv), "--out", str(data_csv)], capsys)
     assert "is a file; give a folder" in line
+
+
+def test_the_flag_defaults_are_the_configs():
+    """Without --holdout, --seed, --loss, --noise-mm, --parameters the command fits with `IdentifyConfig()`."""
+    from validation.cli import build_parser
+    from validation.studies.identification import IdentifyConfig
+
+    args = build_parser().parse_args(["identify", "--data", "d.csv", "--out", "o"])
+    d = IdentifyConfig()
+    assert (args.holdout, args.seed, args.loss) == (d.holdout_fraction, d.seed, d.loss)
+    assert args.noise_mm is None and d.noise is None and args.parameters is None and d.parameters is None

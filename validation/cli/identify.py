@@ -23,9 +23,10 @@ if TYPE_CHECKING:
 from validation.studies.identification.output import ARM_FILE, FIGURE_FILE, REPORT_FILE
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    from validation.studies.identification import GROUPS, LOSSES, MAX_HOLDOUT
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    from validation.studies.identification import GROUPS, LOSSES, MAX_HOLDOUT, IdentifyConfig
 
+    defaults = IdentifyConfig()
     p = sub.add_parser("identify", help="fit the FE model's physical parameters to measured tips (measurement CSV)")
     p.add_argument("--data", required=True, metavar="CSV", help="measurement file (softarm measure, or the lab's)")
     p.add_argument(
@@ -41,10 +42,17 @@ def register(sub: argparse._SubParsersAction) -> None:
         "base_position[k]; in time: damping_ratio, time_constant, dead_time",
     )
     p.add_argument(
-        "--holdout", type=float, default=0.2, help=f"share of samples held out, in (0, {MAX_HOLDOUT:g}] (default 0.2)"
+        "--holdout",
+        type=float,
+        default=defaults.holdout_fraction,
+        help=f"share of samples held out, in (0, {MAX_HOLDOUT:g}] (default {defaults.holdout_fraction:g})",
     )
-    p.add_argument("--seed", type=int, default=0, help="seed of the fit / held-out split (default 0)")
-    p.add_argument("--loss", choices=LOSSES, default="linear", help="least-squares loss (default linear)")
+    p.add_argument(
+        "--seed", type=int, default=defaults.seed, help=f"seed of the fit / held-out split (default {defaults.seed})"
+    )
+    p.add_argument(
+        "--loss", choices=LOSSES, default=defaults.loss, help=f"least-squares loss (default {defaults.loss})"
+    )
     p.add_argument(
         "--noise-mm",
         type=float,
@@ -63,6 +71,7 @@ def run(args: argparse.Namespace) -> int:
     from validation.cli.calibrate import check_scheduler
     from validation.studies.identification import (
         MAX_HOLDOUT,
+        IdentifyConfig,
         identify,
         resolve_parameters,
     )
@@ -83,14 +92,17 @@ def run(args: argparse.Namespace) -> int:
     spec = arm_from_args(args)
     data = read_measurements(args.data, spec)
     term = console()
-    result = identify(
-        spec,
-        data,
-        parameters,
+    config = IdentifyConfig(
+        parameters=parameters,
         holdout_fraction=args.holdout,
         seed=args.seed,
         loss=args.loss,
         noise=None if args.noise_mm is None else args.noise_mm * MM,
+    )
+    result = identify(
+        spec,
+        data,
+        config,
         workers=args.workers,
         scheduler=args.scheduler,
         log=lambda line: term.print(line, soft_wrap=True),

@@ -6,14 +6,22 @@ import argparse
 import math
 import sys
 
+from softarm_fem.errors import SoftarmInputError
 from softarm_fem.provenance import write_json
-from validation.cli._common import add_arm_option, add_json_option, arm_from_args, console, table
-from validation.studies.verification import run_verification
+from validation.cli._common import add_arm_option, add_json_option, arm_from_args, console, parse_names, table
+from validation.studies.verification import family_names, run_verification
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser("verify", help="verify the FE model against published benchmarks (exit 1 if any fails)")
     p.add_argument("--quick", action="store_true", help="a subset that runs in under a minute")
+    p.add_argument(
+        "--only",
+        metavar="FAMILY[,FAMILY...]",
+        default=None,
+        help="run only these verification families (with --quick: at the quick size); families: "
+        + ", ".join(family_names()),
+    )
     p.add_argument("--plot", metavar="PNG", default=None, help="write the mesh-convergence plot to PNG")
     add_arm_option(p)
     add_json_option(p)
@@ -27,13 +35,17 @@ def _fmt(x: float | None) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    only = None if args.only is None else parse_names(args.only, "--only", family_names())
+    if args.plot and only is not None and "mesh_convergence" not in only:
+        raise SoftarmInputError(f"--plot {args.plot} needs the mesh_convergence family; add it to --only {args.only}")
     out = console()
     spec = arm_from_args(args)
     report = run_verification(
-        quick=args.quick, spec=spec, progress=lambda name: print(f"verify: {name} ...", file=sys.stderr)
+        quick=args.quick, spec=spec, progress=lambda name: print(f"verify: {name} ...", file=sys.stderr), only=only
     )
+    scope = "" if only is None else f", only {', '.join(report.only or ())}"
     t = table(
-        f"FE verification ({'quick' if args.quick else 'full'}, {report.elapsed_s:.0f} s)",
+        f"FE verification ({'quick' if args.quick else 'full'}{scope}, {report.elapsed_s:.0f} s)",
         ["case", "quantity", "reference", "computed", "error", "tolerance", "pass"],
         right=["reference", "computed", "error", "tolerance"],
     )

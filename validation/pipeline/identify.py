@@ -29,7 +29,7 @@ def identify_stage(
     start: ArmSpec,
     data_path: str | Path,
     start_label: str,
-    log: Callable[[str], Any] = print,
+    log: Callable[[str], object] = print,
     workers: int | None = None,
     parameters: Sequence[str] | None = None,
 ) -> tuple[ArmSpec, dict[str, Any]]:
@@ -40,7 +40,7 @@ def identify_stage(
     Raises:
         SoftarmInputError: the data file is missing or malformed (before any FE work).
     """
-    from validation.studies.identification import identify
+    from validation.studies.identification import IdentifyConfig, identify
     from validation.studies.identification.output import ARM_FILE, write_identification
     from validation.studies.identification.result import summary_line
     from validation.studies.measurements.format import read_measurements
@@ -56,9 +56,10 @@ def identify_stage(
         return load_arm(folder / ARM_FILE), {k: v for k, v in hit.items() if k != "stage_key"}
     data = read_measurements(data_path, start)
     log(f"[identify] fitting the FE model to {len(data)} measurements in {data_path} ...")
-    result = identify(
-        start, data, parameters, holdout_fraction=HOLDOUT, seed=SEED, workers=workers, log=lambda s: log(f"  {s}")
+    config = IdentifyConfig(
+        parameters=None if parameters is None else tuple(parameters), holdout_fraction=HOLDOUT, seed=SEED
     )
+    result = identify(start, data, config, workers=workers, log=lambda s: log(f"  {s}"))
     paths = write_identification(folder, result, data_path, len(data), start_label, HOLDOUT, SEED)
     spec = load_arm(paths["arm"])  # what every later stage and command reads: the file, not the object
     summary = {

@@ -10,10 +10,11 @@ import pytest
 from softarm_fem.errors import SoftarmInputError
 from softarm_fem.spec import default_arm, load_arm
 from validation.cli import main
-from validation.pipeline.identify import IDENTIFY_SUBDIR, identify_stage
+from validation.pipeline.identify import HOLDOUT, IDENTIFY_SUBDIR, SEED, identify_stage
 from validation.pipeline.report import identification_section
+from validation.studies.identification import IdentifyConfig, identify
 from validation.studies.measurements.experiment import simulate_measurements
-from validation.studies.measurements.format import write_measurements
+from validation.studies.measurements.format import read_measurements, write_measurements
 
 NOISE = 1e-4  # [m]
 
@@ -35,6 +36,11 @@ def test_the_stage_identifies_the_arm_writes_its_files_and_is_reused(tmp_path):
     assert summary["identified_spec_hash"] == spec.spec_hash != start.spec_hash
     assert (tmp_path / IDENTIFY_SUBDIR / "identify.json").is_file()
     assert (tmp_path / IDENTIFY_SUBDIR / "residuals.png").is_file()
+    # the stage's split (HOLDOUT, SEED) is `softarm identify`'s default one: the default config gives the same fit
+    assert (HOLDOUT, SEED) == (IdentifyConfig().holdout_fraction, IdentifyConfig().seed)
+    direct = identify(start, read_measurements(data, start), IdentifyConfig(parameters=("tip_mass",)), workers=1)
+    assert direct.estimates[0].value == est["value"] and direct.estimates[0].std_error == est["std_error"]
+    assert direct.spec.spec_hash == spec.spec_hash
     again: list[str] = []
     spec2, summary2 = identify_stage(tmp_path, start, data, "default", again.append, workers=1, parameters=["tip_mass"])
     assert spec2 == spec and summary2 == summary and again[0].startswith("[identify] reusing")

@@ -21,13 +21,14 @@ Step responses (a sample_id series of two or more rows) add what the statics can
 actuation time constant (and, when named, the dead time), fitted in a second stage on the time-domain FE plant.
 
 Modules: `parameters` (what can be fitted, and the least-squares variables), `identifiability` (standard errors,
-correlations, singular values; which parameters are unidentifiable), `fit` (`identify`: the stages), `evaluator`
+correlations, singular values; which parameters are unidentifiable), `fit` (`identify` and its `IdentifyConfig`),
+`stages` (one least-squares stage: screen, fit, refit; the propagation of the statics' uncertainty), `evaluator`
 (the FE side: observations, residual, finite-difference Jacobian), `result` (`IdentificationResult`), `output` (the
 files of an identification), `figure` (the held-out residual plot).
 """
 
 from .figure import plot_residuals
-from .fit import FD_STEP, LOSSES, MAX_HOLDOUT, identify
+from .fit import FD_STEP, LOSSES, MAX_HOLDOUT, IdentifyConfig, identify
 from .identifiability import NULL_RATIO, SE_THRESHOLD, Statistics, Verdict, select, statistics
 from .parameters import (
     DEFAULT_DYNAMIC_PARAMETERS,
@@ -53,6 +54,7 @@ __all__ = [
     "PARAMETERS",
     "SE_THRESHOLD",
     "IdentificationResult",
+    "IdentifyConfig",
     "Parameter",
     "ParameterEstimate",
     "PayloadResidual",

@@ -7,7 +7,7 @@ from __future__ import annotations
 import time
 from collections import OrderedDict
 from collections.abc import Callable, Sequence
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -107,7 +107,7 @@ class Evaluator:
         obs: Poses | Series,
         pool: cf.Executor,
         noise: float,
-        log: Callable[[str], Any],
+        log: Callable[[str], object],
     ) -> None:
         self.start, self.params, self.obs, self.pool = start, tuple(params), obs, pool
         self.noise, self.log = noise, log

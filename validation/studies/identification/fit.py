@@ -25,16 +25,19 @@ series' first row is a static pose (the arm rests under its pressures) and joins
 sequential because the statics do not depend on the dynamic parameters at all; the dynamic standard errors are
 then conditional on the identified statics. Static poses and step responses are each split into fit and held-out
 with the same fraction and seed.
+
+`IdentifyConfig` holds what is fitted and how it is judged; `identify` runs the stages in order (the static least
+squares with its identifiability analysis and refits, `stages.fit_stage`; the dynamic stage; the propagation of the
+statics' uncertainty into it, `stages.propagate_static_uncertainty`; the held-out checks) and assembles the result.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -45,7 +48,7 @@ from softarm_fem.spec import ArmSpec, validate_payload
 from validation.units import to_g, to_mm
 
 from .evaluator import PENALTY, ROBUST_SCALE, Evaluator, Poses, Series
-from .identifiability import NULL_RATIO, SE_THRESHOLD, Statistics, Verdict, select, statistics
+from .identifiability import NULL_RATIO, SE_THRESHOLD
 from .parameters import (
     DEFAULT_DYNAMIC_PARAMETERS,
     DEFAULT_PARAMETERS,
@@ -53,7 +56,8 @@ from .parameters import (
     Parameter,
     resolve_parameters,
 )
-from .result import IdentificationResult, ParameterEstimate, SeriesFit, payload_residuals, rms, summary_line
+from .result import IdentificationResult, SeriesFit, payload_residuals, rms, summary_line
+from .stages import Stage, StageOptions, fit_stage, propagate_static_uncertainty
 
 if TYPE_CHECKING:
     import concurrent.futures as cf
@@ -67,22 +71,70 @@ MAX_HOLDOUT = 0.9
 """[-] largest held-out fraction: at least a tenth of the data stays for the fit."""
 
 
+@dataclass(frozen=True)
+class IdentifyConfig:
+    """What `identify` fits and how it judges the fit; the defaults are `softarm identify`'s.
+
+    Variants are built with `dataclasses.replace(IdentifyConfig(), ...)`; the values are checked by `identify`.
+    """
+
+    parameters: tuple[str | Parameter, ...] | str | None = None  # [-] names, `Parameter`s, or "a,b,..."
+    """The parameters to fit: names (`parameters.PARAMETERS`, or a group of `parameters.GROUPS`), `Parameter`s, or
+    one comma-separated string; None: `DEFAULT_PARAMETERS`, plus `DEFAULT_DYNAMIC_PARAMETERS` when the data hold step
+    responses."""
+
+    holdout_fraction: float = 0.2  # [-] in (0, MAX_HOLDOUT]
+    """Share of the static poses, and of the step responses, held out to check the identified arm."""
+
+    seed: int = 0  # [-]
+    """Seed of the fit / held-out split (`Measurements.split`)."""
+
+    loss: str = "linear"  # [-] one of LOSSES
+    """"linear" (least squares) or a robust loss of `scipy.optimize.least_squares` ("soft_l1", ...)."""
+
+    noise: float | None = None  # [m] per coordinate; None: the start arm's sensing.noise
+    """Residual scale, the measurement noise per coordinate. It does not move a "linear" fit; for a robust loss it sets
+    where outliers start (`ROBUST_SCALE`), and it sets the identifiability screen before the fit."""
+
+    settings: FESettings | None = None  # [-] None: FESettings()
+    """FE settings of every solve and replay."""
+
+    max_nfev: int = 30  # [-] residual evaluations
+    """Residual evaluations per least-squares fit (each accepted step also costs a Jacobian)."""
+
+    se_threshold: float = SE_THRESHOLD  # [-] standard error in units of the plausible deviation
+    """`identifiability.SE_THRESHOLD`: the standard error above which a parameter is unidentifiable."""
+
+    null_ratio: float = NULL_RATIO  # [-] relative singular value
+    """`identifiability.NULL_RATIO`: the relative singular value below which a direction is null."""
+
+    screen: bool = True  # [-]
+    """First leave out the parameters that the start arm's Jacobian, with the declared `noise`, already shows
+    unidentifiable (module docstring)."""
+
+
+@dataclass(frozen=True)
+class _Plan:
+    """The checked inputs of an identification: the parameters, the noise and the fit / held-out split."""
+
+    params: tuple[Parameter, ...]  # every fitted parameter, in the order given
+    static_params: tuple[Parameter, ...]  # those the statics see (first stage)
+    dynamic_params: tuple[Parameter, ...]  # those of the arm in time (second stage)
+    noise: float  # [m] residual scale per coordinate
+    fit_poses: np.ndarray  # (N_fit,) row indices of the fitted static poses
+    held_poses: np.ndarray  # (N_held,) row indices of the held-out static poses
+    fit_series: list[np.ndarray]  # row indices of each fitted step response
+    held_series: list[np.ndarray]  # row indices of each held-out step response
+
+
 def identify(
     start_spec: ArmSpec,
     data: Measurements,
-    parameters: Sequence[str | Parameter] | str | None = None,
-    holdout_fraction: float = 0.2,
-    seed: int = 0,
-    loss: str = "linear",
-    noise: float | None = None,
-    settings: FESettings | None = None,
+    config: IdentifyConfig | None = None,
+    *,
     workers: int | None = None,
     scheduler: str | None = None,
-    log: Callable[[str], Any] | None = None,
-    max_nfev: int = 30,
-    se_threshold: float = SE_THRESHOLD,
-    null_ratio: float = NULL_RATIO,
-    screen: bool = True,
+    log: Callable[[str], object] | None = None,
 ) -> IdentificationResult:
     """Fit the FE model's parameters to measured tips and report how well the data determine each.
 
@@ -90,24 +142,10 @@ def identify(
         start_spec: the arm description to start from (the lab's TOML); parameters not fitted keep its values.
         data: the measurements: static poses (rows without `sample_ids`, or series of one row) and, optionally, step
             responses (series of two or more rows, each at one payload); pressures within the start arm's bounds.
-        parameters: names (`parameters.PARAMETERS`, or a group of `parameters.GROUPS`), `Parameter`s, or one
-            comma-separated string; default `DEFAULT_PARAMETERS`, plus `DEFAULT_DYNAMIC_PARAMETERS` when the data
-            hold step responses.
-        holdout_fraction: share of the static poses, and of the step responses, held out to check the identified
-            arm, in (0, 0.9].
-        seed: seed of the fit / held-out split (`Measurements.split`).
-        loss: "linear" (least squares) or a robust loss of `scipy.optimize.least_squares` ("soft_l1", ...).
-        noise: residual scale [m], the measurement noise per coordinate; default the start arm's `sensing.noise`.
-            It does not move a "linear" fit; for a robust loss it sets where outliers start (`ROBUST_SCALE`).
-        settings: FE settings (default `FESettings()`).
+        config: what is fitted and how (default `IdentifyConfig()`).
         workers: local FE worker processes (default one per core; 1 runs in this process).
         scheduler: Dask scheduler address, or None for the local pool.
         log: called with a line of progress per Jacobian.
-        max_nfev: residual evaluations per least-squares fit (each accepted step also costs a Jacobian).
-        se_threshold: `identifiability.SE_THRESHOLD`.
-        null_ratio: `identifiability.NULL_RATIO`.
-        screen: first leave out the parameters that the start arm's Jacobian, with the declared `noise`, already
-            shows unidentifiable (module docstring).
 
     Returns:
         `IdentificationResult`.
@@ -118,16 +156,50 @@ def identify(
         SolverNotConvergedError: the FE model of the start arm, or of a Jacobian's perturbed arm, did not converge.
     """
     t0 = time.perf_counter()
+    static: Stage | None
+    dynamic: Stage | None
+    config = config or IdentifyConfig()
     say = log or (lambda _: None)
+    plan = _plan(start_spec, data, config)
+    fit, held = len(plan.fit_poses), len(plan.held_poses)
+    steps = (
+        f" and {len(plan.fit_series)} step responses ({len(plan.held_series)} held out)" if plan.dynamic_params else ""
+    )
+    say(f"identifying {len(plan.params)} parameters on {fit} fit samples ({held} held out){steps}, loss {config.loss}")
+    options = StageOptions(
+        plan.noise, config.loss, config.max_nfev, config.se_threshold, config.null_ratio, config.screen
+    )
+    settings = config.settings
+    spec, static, dynamic = start_spec, None, None
+    series_fit: SeriesFit | None = None
+    with make_executor(scheduler, workers) as pool:
+        if plan.static_params:
+            static = _static_stage(spec, data, plan, options, settings, pool, say)
+            spec = static.spec
+        if plan.dynamic_params:
+            dynamic, series_fit = _dynamic_stage(spec, data, plan, static, options, settings, pool, say)
+            spec = dynamic.spec
+        held_obs = Poses(data, plan.held_poses, settings)
+        held_tips = held_obs.collect(held_obs.submit(pool, spec))
+    stages = [st for st in (static, dynamic) if st is not None]
+    result = _result(start_spec, spec, data, plan, config.loss, stages, series_fit, held_tips, time.perf_counter() - t0)
+    say(f"identified {len(result.identifiable)} of {len(plan.params)} parameters: {summary_line(result)}")
+    return result
+
+
+def _plan(start_spec: ArmSpec, data: Measurements, config: IdentifyConfig) -> _Plan:
+    """Check the configuration and the data against the start arm, and split the data into fit and held-out."""
     series_in_data = bool(data.series_rows())
+    parameters = config.parameters
     if parameters is None:
         parameters = (*DEFAULT_PARAMETERS, *(DEFAULT_DYNAMIC_PARAMETERS if series_in_data else ()))
     params = resolve_parameters(parameters)
-    if loss not in LOSSES:
-        raise SoftarmInputError(f"loss {loss!r} is not one of {', '.join(LOSSES)}")
-    if not (isinstance(holdout_fraction, int | float) and 0.0 < holdout_fraction <= MAX_HOLDOUT):
-        raise SoftarmInputError(f"holdout fraction {holdout_fraction!r} must be in (0, {MAX_HOLDOUT:g}]")
-    noise = float(start_spec.sensing.noise if noise is None else noise)
+    if config.loss not in LOSSES:
+        raise SoftarmInputError(f"loss {config.loss!r} is not one of {', '.join(LOSSES)}")
+    holdout = config.holdout_fraction
+    if not (isinstance(holdout, int | float) and 0.0 < holdout <= MAX_HOLDOUT):
+        raise SoftarmInputError(f"holdout fraction {holdout!r} must be in (0, {MAX_HOLDOUT:g}]")
+    noise = float(start_spec.sensing.noise if config.noise is None else config.noise)
     if not (math.isfinite(noise) and noise > 0.0):
         raise SoftarmInputError(
             f"noise {to_mm(noise):g} mm must be a finite number > 0 mm (the start arm's sensing.noise is used when "
@@ -141,10 +213,8 @@ def identify(
             f"{', '.join(p.name for p in dynamic_params)} act on the arm in time only: the data hold no step response "
             "(a sample_id series of two or more rows); give step responses or leave them out of the parameters"
         )
-    held_mask = _heldout_mask(data, holdout_fraction, seed)
+    held_mask = _heldout_mask(data, holdout, config.seed)
     series = data.series_rows()
-    fit_series = [r for r in series if not held_mask[r[0]]]
-    held_series = [r for r in series if held_mask[r[0]]]
     poses = data.static_rows()
     fit_poses, held_poses = poses[~held_mask[poses]], poses[held_mask[poses]]
     n = len(static_params)
@@ -153,197 +223,105 @@ def identify(
             f"{len(fit_poses)} fit samples ({3 * len(fit_poses)} coordinates) cannot determine {n} parameters and the "
             f"noise; give more than {n // 3 + 1} samples to the fit or fit fewer parameters"
         )
-    say(
-        f"identifying {len(params)} parameters on {len(fit_poses)} fit samples ({len(held_poses)} held out)"
-        + (f" and {len(fit_series)} step responses ({len(held_series)} held out)" if dynamic_params else "")
-        + f", loss {loss}"
+    return _Plan(
+        params=params,
+        static_params=static_params,
+        dynamic_params=dynamic_params,
+        noise=noise,
+        fit_poses=fit_poses,
+        held_poses=held_poses,
+        fit_series=[r for r in series if not held_mask[r[0]]],
+        held_series=[r for r in series if held_mask[r[0]]],
     )
-    cfg = _StageConfig(noise, loss, max_nfev, se_threshold, null_ratio, screen, say)
-    with make_executor(scheduler, workers) as pool:
-        spec, stages = start_spec, []
-        if static_params:
-            stage = _fit_stage(Evaluator(spec, static_params, Poses(data, fit_poses, settings), pool, noise, say), cfg)
-            spec = stage.spec
-            stages.append(stage)
-        series_fit = None
-        if dynamic_params:
-            say(f"identifying {len(dynamic_params)} parameters of the arm in time on {len(fit_series)} step responses")
-            fit_obs = Series(data, fit_series, settings)
-            ev = Evaluator(spec, dynamic_params, fit_obs, pool, noise, say)
-            stage = _fit_stage(ev, cfg)
-            conditional: dict[str, float] = {}
-            if stages and stages[0].final is not None and stage.final is not None:
-                stage, conditional = _with_static_uncertainty(stages[0], stage, fit_obs, pool, noise, say)
-            spec = stage.spec
-            stages.append(stage)
-            held_obs = Series(data, held_series, settings)
-            held_res = held_obs.measured - held_obs.collect(held_obs.submit(pool, spec))
-            series_fit = SeriesFit(
-                n_fit=len(fit_series),
-                n_heldout=len(held_series),
-                fit_rms=stage.fit_rms,
-                heldout_rms=rms(held_res[np.isfinite(held_res).all(axis=1)]),
-                singular_values=stage.overall.singular_values,
-                simulated_s=stage.work,  # the fit and the propagation of the statics' uncertainty
-                conditional_std_errors=conditional,
-            )
-        held_obs_static = Poses(data, held_poses, settings)
-        held_tips = held_obs_static.collect(held_obs_static.submit(pool, spec))
+
+
+def _static_stage(
+    spec: ArmSpec,
+    data: Measurements,
+    plan: _Plan,
+    options: StageOptions,
+    settings: FESettings | None,
+    pool: cf.Executor,
+    say: Callable[[str], object],
+) -> Stage:
+    """The static least squares on the fitted static poses, with its identifiability analysis and refits."""
+    obs = Poses(data, plan.fit_poses, settings)
+    return fit_stage(Evaluator(spec, plan.static_params, obs, pool, plan.noise, say), options)
+
+
+def _dynamic_stage(
+    spec: ArmSpec,
+    data: Measurements,
+    plan: _Plan,
+    static: Stage | None,
+    options: StageOptions,
+    settings: FESettings | None,
+    pool: cf.Executor,
+    say: Callable[[str], object],
+) -> tuple[Stage, SeriesFit]:
+    """The parameters of the arm in time fitted to the step responses on the identified statics `spec`, their
+    standard errors widened by the statics' uncertainty (where both stages identified something), and the held-out
+    responses' residuals."""
+    say(
+        f"identifying {len(plan.dynamic_params)} parameters of the arm in time on {len(plan.fit_series)} step responses"
+    )
+    fit_obs = Series(data, plan.fit_series, settings)
+    stage = fit_stage(Evaluator(spec, plan.dynamic_params, fit_obs, pool, plan.noise, say), options)
+    conditional: dict[str, float] = {}
+    if static is not None and static.final is not None and stage.final is not None:
+        stage, conditional = propagate_static_uncertainty(static, stage, fit_obs, pool, plan.noise, say)
+    held_obs = Series(data, plan.held_series, settings)
+    held_res = held_obs.measured - held_obs.collect(held_obs.submit(pool, stage.spec))
+    series_fit = SeriesFit(
+        n_fit=len(plan.fit_series),
+        n_heldout=len(plan.held_series),
+        fit_rms=stage.fit_rms,
+        heldout_rms=rms(held_res[np.isfinite(held_res).all(axis=1)]),
+        singular_values=stage.overall.singular_values,
+        simulated_s=stage.work,  # the fit and the propagation of the statics' uncertainty
+        conditional_std_errors=conditional,
+    )
+    return stage, series_fit
+
+
+def _result(
+    start_spec: ArmSpec,
+    spec: ArmSpec,
+    data: Measurements,
+    plan: _Plan,
+    loss: str,
+    stages: list[Stage],
+    series_fit: SeriesFit | None,
+    held_tips: np.ndarray,
+    wall_s: float,
+) -> IdentificationResult:
+    """The `IdentificationResult` of the stages (static first), with the held-out static poses' FE tips (N, 3) [m]."""
     by_name = {e.name: e for stage in stages for e in stage.estimates}
-    estimates = tuple(by_name[p.name] for p in params)
     static = next((st for st in stages if not st.dynamic), None)
-    held_res = data.tips[held_poses] - held_tips
+    held_res = data.tips[plan.held_poses] - held_tips
     ok = np.isfinite(held_res).all(axis=1)
-    result = IdentificationResult(
+    return IdentificationResult(
         spec=spec,
         start_spec=start_spec,
-        estimates=estimates,
+        estimates=tuple(by_name[p.name] for p in plan.params),
         fit_rms=static.fit_rms if static else float("nan"),
         heldout_rms=rms(held_res[ok]),
-        heldout_by_payload=payload_residuals(held_res, data.payloads[held_poses]),
+        heldout_by_payload=payload_residuals(held_res, data.payloads[plan.held_poses]),
         heldout_residuals=held_res,
-        heldout_payloads=np.asarray(data.payloads[held_poses], dtype=float),
+        heldout_payloads=np.asarray(data.payloads[plan.held_poses], dtype=float),
         singular_values=static.overall.singular_values if static else np.zeros(0),
         correlation=static.final.correlation if static and static.final else np.zeros((0, 0)),
         correlation_names=static.final.names if static and static.final else (),
-        noise=noise,
+        noise=plan.noise,
         loss=loss,
-        n_fit=len(fit_poses),
-        n_heldout=len(held_poses),
-        fe_solves=int(sum(st.work for st in stages if not st.dynamic)) + len(held_poses),
+        n_fit=len(plan.fit_poses),
+        n_heldout=len(plan.held_poses),
+        fe_solves=int(sum(st.work for st in stages if not st.dynamic)) + len(plan.held_poses),
         jacobians=int(sum(st.jacobians for st in stages)),
-        wall_s=time.perf_counter() - t0,
+        wall_s=wall_s,
         message="; ".join(st.message for st in stages if st.message),
         converged=all(st.converged for st in stages),
         series=series_fit,
-    )
-    say(f"identified {len(result.identifiable)} of {len(params)} parameters: {summary_line(result)}")
-    return result
-
-
-@dataclass(frozen=True)
-class _StageConfig:
-    noise: float
-    loss: str
-    max_nfev: int
-    se_threshold: float
-    null_ratio: float
-    screen: bool
-    say: Callable[[str], Any]
-
-
-@dataclass(frozen=True)
-class _Stage:
-    """One least-squares stage: its parameters' estimates, the arm it ends at, and its statistics."""
-
-    spec: ArmSpec
-    estimates: tuple[ParameterEstimate, ...]
-    final: Statistics | None  # of the identified parameters at the optimum (None: none identifiable)
-    overall: Statistics  # of every parameter of the stage, at the optimum
-    fit_rms: float  # [m]
-    work: float  # FE solves (static) or simulated seconds (dynamic)
-    jacobians: int
-    message: str
-    converged: bool
-    dynamic: bool
-    identified: tuple[Parameter, ...]  # the parameters of `final`, in its order
-    tips: np.ndarray  # FE tips of the observations at the optimum, (N, 3) [m]
-    jacobian: np.ndarray | None  # d residual / dx of `identified` at the optimum, (m, k) [m per unit of x]
-
-
-def _with_static_uncertainty(
-    static: _Stage, dynamic: _Stage, series: Series, pool: cf.Executor, noise: float, say: Callable[[str], Any]
-) -> tuple[_Stage, dict[str, float]]:
-    """The dynamic stage with standard errors that include the identified statics' uncertainty, and the conditional
-    ones it had (name -> [unit]).
-
-    The dynamic optimum x_d* moves with the statics x_s as dx_d*/dx_s = -(J_dd^T J_dd)^-1 J_dd^T J_ds (the
-    linearised least squares of the series, J_ds = d series residual / dx_s at the identified arm), so to first
-    order cov(x_d) = cov(x_d | x_s) + S cov(x_s) S^T with S = dx_d*/dx_s. J_ds costs one replay of the fitted
-    series per identified static parameter.
-    """
-    assert static.final is not None and dynamic.final is not None and dynamic.jacobian is not None
-    say(f"  propagating the uncertainty of {len(static.identified)} identified static parameters into the dynamics")
-    ev = Evaluator(dynamic.spec, static.identified, series, pool, noise, say)
-    x0 = np.zeros(len(static.identified))  # the identified arm itself, whose replays the dynamic fit ended on
-    ev.know(x0, dynamic.tips)
-    j_ds = ev.jacobian(x0, range(len(static.identified)))
-    sensitivity = -np.linalg.lstsq(dynamic.jacobian, j_ds, rcond=None)[0]  # (k_d, k_s)
-    cov_s = static.final.correlation * np.outer(static.final.std_x, static.final.std_x)
-    cov_d = dynamic.final.correlation * np.outer(dynamic.final.std_x, dynamic.final.std_x)
-    std_x = np.sqrt(np.diag(cov_d + sensitivity @ cov_s @ sensitivity.T))
-    total = {p.name: float(v) for p, v in zip(dynamic.identified, std_x, strict=True)}
-    conditional: dict[str, float] = {}
-    estimates = []
-    for e in dynamic.estimates:
-        if e.name in total and e.std_error is not None:
-            p = next(q for q in dynamic.identified if q.name == e.name)
-            conditional[e.name] = e.std_error
-            e = dataclasses.replace(e, std_error=p.std_error(e.value, total[e.name]))
-        estimates.append(e)
-    return dataclasses.replace(dynamic, estimates=tuple(estimates), work=dynamic.work + ev.work), conditional
-
-
-def _fit_stage(ev: Evaluator, cfg: _StageConfig) -> _Stage:
-    """Screen, fit, and refit without the parameters found unidentifiable at the optimum (module docstring)."""
-    params, say, noise = ev.params, cfg.say, cfg.noise
-    n = len(params)
-    reasons: dict[str, str] = {}
-    x = np.zeros(n)
-    active = list(range(n))
-    if cfg.screen:
-        x0 = ev.start_x(x, active)
-        keep, removed = select(
-            ev.jacobian(x0, active), ev.residual(x0), params, ev.values(x0), cfg.se_threshold, cfg.null_ratio, noise**2
-        )
-        why = f" (predicted at the start arm for {to_mm(noise):g} mm noise)"
-        active = _drop(active, keep, removed, reasons, say, why)
-    final: Statistics | None = None
-    message, converged = "", True
-    while active:
-        x, message, converged = ev.fit(x, active, cfg.loss, cfg.max_nfev)
-        jac, resid = ev.jacobian(x, active), ev.residual(x)
-        fitted = [params[i] for i in active]
-        keep, removed = select(jac, resid, fitted, ev.values(x)[active], cfg.se_threshold, cfg.null_ratio)
-        if not removed:
-            final = statistics(jac, resid, [p.name for p in fitted])
-            break
-        x[[i for k, i in enumerate(active) if k not in keep]] = 0.0
-        active = _drop(active, keep, removed, reasons, say, "")
-        if active:
-            say(f"refitting the {len(active)} identifiable parameters")
-    overall = statistics(ev.jacobian(x, range(n)), ev.residual(x), [p.name for p in params])
-    values = ev.values(x)
-    std: dict[int, float | None] = dict.fromkeys(range(n))
-    if final is not None:
-        for k, i in enumerate(active):
-            std[i] = params[i].std_error(values[i], float(final.std_x[k]))
-    estimates = tuple(
-        ParameterEstimate(
-            name=p.name,
-            unit=p.unit,
-            start=float(ev.starts[i]),
-            value=float(values[i]),
-            std_error=std[i],
-            identifiable=p.name not in reasons,
-            reason=reasons.get(p.name, ""),
-        )
-        for i, p in enumerate(params)
-    )
-    return _Stage(
-        spec=ev.spec(x),
-        estimates=estimates,
-        final=final,
-        overall=overall,
-        fit_rms=rms(ev.residual(x).reshape(-1, 3)),
-        work=ev.work,
-        jacobians=ev.jacobians,
-        message=message,
-        converged=converged,
-        dynamic=isinstance(ev.obs, Series),
-        identified=tuple(params[i] for i in active) if final is not None else (),
-        tips=ev.tips([x])[0],
-        jacobian=ev.jacobian(x, active) if final is not None else None,
     )
 
 
@@ -358,21 +336,6 @@ def _heldout_mask(data: Measurements, fraction: float, seed: int) -> np.ndarray:
         if len(rows):
             held[rows] = data.subset(rows).heldout_mask(fraction, seed)
     return held
-
-
-def _drop(
-    active: list[int],
-    keep: Sequence[int],
-    removed: Sequence[Verdict],
-    reasons: dict[str, str],
-    say: Callable[[str], Any],
-    suffix: str,
-) -> list[int]:
-    """The `active` parameters at positions `keep`; records (and logs) why the others were removed."""
-    for verdict in removed:
-        reasons[verdict.name] = verdict.reason + suffix
-        say(f"unidentifiable: {verdict.name}: {verdict.reason}{suffix}; kept at its start value")
-    return [active[k] for k in keep]
 
 
 def _check_data(spec: ArmSpec, data: Measurements) -> None:
@@ -394,4 +357,4 @@ def _check_data(spec: ArmSpec, data: Measurements) -> None:
             )
 
 
-__all__ = ["FD_STEP", "LOSSES", "MAX_HOLDOUT", "PENALTY", "ROBUST_SCALE", "identify"]
+__all__ = ["FD_STEP", "LOSSES", "MAX_HOLDOUT", "PENALTY", "ROBUST_SCALE", "IdentifyConfig", "identify"]

@@ -59,7 +59,7 @@ cable's cubic Hermite interpolation fourth (observed on the elastica: 2.0 and 4.
 
 def _mattiasson_tips(
     formulation: Formulation, ks: tuple[int, ...], n: int, stiff: float, ei: float
-) -> dict[int, tuple]:
+) -> dict[int, tuple[float, float, float]]:
     """(u/L, w/L, tip rotation) of the cantilever L = 1, EI = `ei`, tip load P = k along -z, per k."""
     pos, rot = straight(n)
     chain = BeamChain(pos, rot, BeamSection(EA=stiff, GA=stiff, EI=ei, GJ=1.0, mass_per_length=0.0), formulation)

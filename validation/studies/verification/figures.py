@@ -3,13 +3,17 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from validation.plots import pyplot, save_figure
 
+if TYPE_CHECKING:
+    from validation.studies.verification.report import VerificationReport
 
-def plot_convergence(report, path: str | Path) -> Path:
+
+def plot_convergence(report: VerificationReport, path: str | Path) -> Path:
     """Deflection error vs elements per segment (log-log) against the finest mesh, with an order-2 guide."""
     plt = pyplot()
     mc = report.mesh_convergence

@@ -60,7 +60,7 @@ class ModelFormRow:
     poses: int  # [-] poses that both models solved
     reason: str  # why the default is the default
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, str | float | int]:
         return asdict(self)
 
 

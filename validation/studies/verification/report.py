@@ -21,14 +21,16 @@ class VerificationReport:
     elapsed_s: float
     spec_hash: str
     model_form: list[ModelFormRow] = field(default_factory=list)  # the ground truth's modelling spread
+    only: tuple[str, ...] | None = None  # the families a `--only` run was restricted to; None: every family
 
     @property
     def passed(self) -> bool:
         return all(c.passed for c in self.cases)
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """The JSON document of `softarm verify --json`: passed, quick, elapsed_s, spec_hash, cases (one dict per
-        `CaseResult`), mesh_convergence and model_form (rows choice, payload_g, mean_mm, max_mm, poses, reason)."""
+        `CaseResult`), mesh_convergence and model_form (rows choice, payload_g, mean_mm, max_mm, poses, reason); and
+        only (the families run) for a run restricted to some families."""
 
         def clean(x: object) -> object:
             if isinstance(x, float) and not math.isfinite(x):
@@ -36,7 +38,7 @@ class VerificationReport:
             return x
 
         cases = [{k: clean(v) for k, v in asdict(c).items()} for c in self.cases]
-        out: dict = {
+        out: dict[str, Any] = {
             "passed": self.passed,
             "quick": self.quick,
             "elapsed_s": self.elapsed_s,
@@ -47,6 +49,8 @@ class VerificationReport:
             {k: clean(v) for k, v in asdict(self.mesh_convergence).items()} if self.mesh_convergence else None
         )
         out["model_form"] = [{k: clean(v) for k, v in row.to_dict().items()} for row in self.model_form]
+        if self.only is not None:
+            out["only"] = list(self.only)
         return out
 
     @staticmethod
@@ -56,7 +60,16 @@ class VerificationReport:
         mc = data.get("mesh_convergence")
         mesh = MeshConvergence(**{k: _nan_if_null(v) for k, v in mc.items()}) if mc else None
         rows = [ModelFormRow(**{k: _nan_if_null(v) for k, v in r.items()}) for r in data["model_form"]]
-        return VerificationReport(cases, mesh, data["quick"], data["elapsed_s"], data["spec_hash"], rows)
+        only = data.get("only")
+        return VerificationReport(
+            cases,
+            mesh,
+            data["quick"],
+            data["elapsed_s"],
+            data["spec_hash"],
+            rows,
+            None if only is None else tuple(only),
+        )
 
 
 _OPTIONAL_CASE_FIELDS = ("reference", "tolerance")  # None there means "informative", not NaN

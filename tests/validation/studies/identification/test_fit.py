@@ -25,7 +25,10 @@ from softarm_fem.errors import SoftarmInputError
 from softarm_fem.spec import default_arm
 from validation.studies.identification import (
     DEFAULT_PARAMETERS,
+    NULL_RATIO,
     PARAMETERS,
+    SE_THRESHOLD,
+    IdentifyConfig,
     apply_values,
     identify,
     resolve_parameters,
@@ -141,7 +144,7 @@ def _fake_data(n: int = 8) -> Measurements:
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
-        ({"parameters": ["youngs_modulus"]}, "unknown parameter 'youngs_modulus'; valid: shear_modulus"),
+        ({"parameters": ("youngs_modulus",)}, "unknown parameter 'youngs_modulus'; valid: shear_modulus"),
         ({"holdout_fraction": 0.0}, r"holdout fraction 0.0 must be in \(0, 0.9\]"),
         ({"holdout_fraction": 0.95}, r"must be in \(0, 0.9\]"),
         ({"loss": "l1"}, "loss 'l1' is not one of linear, soft_l1"),
@@ -151,14 +154,37 @@ def _fake_data(n: int = 8) -> Measurements:
 )
 def test_bad_inputs_are_refused_before_any_fe_solve(kwargs, match):
     with pytest.raises(SoftarmInputError, match=match):
-        identify(default_arm(), _fake_data(), **{"parameters": ["tip_mass"], "workers": 1, **kwargs})
+        identify(default_arm(), _fake_data(), IdentifyConfig(**{"parameters": ("tip_mass",), **kwargs}), workers=1)
+
+
+def test_the_config_defaults_are_the_former_keyword_defaults():
+    """The defaults `identify` had as keyword arguments, now `IdentifyConfig()`'s."""
+    assert dataclasses.asdict(IdentifyConfig()) == {
+        "parameters": None,
+        "holdout_fraction": 0.2,
+        "seed": 0,
+        "loss": "linear",
+        "noise": None,
+        "settings": None,
+        "max_nfev": 30,
+        "se_threshold": SE_THRESHOLD,
+        "null_ratio": NULL_RATIO,
+        "screen": True,
+    }
+
+
+@pytest.mark.parametrize("config", [None, IdentifyConfig(), IdentifyConfig(parameters=None, holdout_fraction=0.2)])
+def test_without_a_config_identify_takes_the_default_parameters_and_split(config):
+    # 8 samples, 0.2 held out: 6 fitted, too few for the 21 default parameters; refused before any FE solve
+    with pytest.raises(SoftarmInputError, match="6 fit samples .18 coordinates. cannot determine 21 parameters"):
+        identify(default_arm(), _fake_data(), config, workers=1)
 
 
 def test_pressures_outside_the_arm_are_refused():
     data = _fake_data()
     data.pressures[3, 2] = 250e3
     with pytest.raises(SoftarmInputError, match="chamber pressure 250 kPa is outside"):
-        identify(default_arm(), data, ["tip_mass"], workers=1)
+        identify(default_arm(), data, IdentifyConfig(parameters=("tip_mass",)), workers=1)
 
 
 # --------------------------------------------------------------------------------------------- with real FE
@@ -167,7 +193,9 @@ def test_a_perturbed_arm_is_identified_from_its_tips():
     start = default_arm()
     true = dataclasses.replace(start, tip_mass=0.05, material=dataclasses.replace(start.material, shear_modulus=110e3))
     data = simulate_measurements(true, 32, NOISE, seed=11, payloads=(0.0, 0.2), workers=1)
-    result = identify(start, data, ["shear_modulus", "tip_mass"], holdout_fraction=0.5, noise=NOISE, workers=1)
+    result = identify(
+        start, data, IdentifyConfig(("shear_modulus", "tip_mass"), holdout_fraction=0.5, noise=NOISE), workers=1
+    )
     print(f"FE solves {result.fe_solves}, Jacobians {result.jacobians}, {result.wall_s:.1f} s")
     assert result.identifiable == ("shear_modulus", "tip_mass") and not result.unidentifiable
     for name, truth in (("shear_modulus", 110e3), ("tip_mass", 0.05)):
@@ -192,7 +220,12 @@ def test_at_a_single_payload_the_load_to_stiffness_scale_is_unidentifiable():
     true = dataclasses.replace(start, material=dataclasses.replace(start.material, shear_modulus=110e3))
     group = ("shear_modulus", "density", *(f"area_scale[{k}]" for k in range(6)))
     data = simulate_measurements(true, 16, NOISE, seed=1, payloads=(0.0,), workers=1)
-    result = identify(start, data, ["shear_modulus", "density", "area_scale"], 0.25, noise=NOISE, workers=1)
+    result = identify(
+        start,
+        data,
+        IdentifyConfig(("shear_modulus", "density", "area_scale"), holdout_fraction=0.25, noise=NOISE),
+        workers=1,
+    )
     print(f"FE solves {result.fe_solves}, Jacobians {result.jacobians}, {result.wall_s:.1f} s")
     assert len(result.unidentifiable) == 1
     ((name, reason),) = result.unidentifiable.items()
@@ -213,7 +246,12 @@ def test_with_two_payloads_the_same_parameters_are_identifiable():
     start = default_arm()
     true = dataclasses.replace(start, material=dataclasses.replace(start.material, shear_modulus=110e3))
     data = simulate_measurements(true, 16, NOISE, seed=1, payloads=(0.0, 0.2), workers=1)
-    result = identify(start, data, ["shear_modulus", "density", "area_scale"], 0.25, noise=NOISE, workers=1)
+    result = identify(
+        start,
+        data,
+        IdentifyConfig(("shear_modulus", "density", "area_scale"), holdout_fraction=0.25, noise=NOISE),
+        workers=1,
+    )
     print(f"FE solves {result.fe_solves}, Jacobians {result.jacobians}, {result.wall_s:.1f} s")
     assert not result.unidentifiable and result.singular_values[-1] > 1e-2
     for e in result.estimates:
@@ -223,7 +261,7 @@ def test_with_two_payloads_the_same_parameters_are_identifiable():
 
 def test_parameters_of_the_arm_in_time_need_step_responses():
     with pytest.raises(SoftarmInputError, match="damping_ratio act on the arm in time only: the data hold no step"):
-        identify(default_arm(), _fake_data(), ["tip_mass", "damping_ratio"], workers=1)
+        identify(default_arm(), _fake_data(), IdentifyConfig(("tip_mass", "damping_ratio")), workers=1)
 
 
 def test_a_step_response_at_two_payloads_is_refused():
@@ -235,7 +273,7 @@ def test_a_step_response_at_two_payloads_is_refused():
         sample_ids=np.array([0, 5, 5, 7, 7, 7]),
     )
     with pytest.raises(SoftarmInputError, match="sample_id 5 changes its payload from 0 g to 100 g"):
-        identify(default_arm(), data, ["damping_ratio"], workers=1)
+        identify(default_arm(), data, IdentifyConfig(("damping_ratio",)), workers=1)
 
 
 @pytest.mark.slow
@@ -255,8 +293,8 @@ def test_damping_and_pneumatic_lag_are_identified_from_step_responses():
     data = simulate_measurements(
         true, 12, noise, seed=3, payloads=(0.0, 0.2), workers=1, steps=4, duration=1.0, rate=25
     )
-    params = ["tip_mass", "damping_ratio", "time_constant"]
-    result = identify(start, data, params, holdout_fraction=0.25, noise=noise, workers=1)
+    params = ("tip_mass", "damping_ratio", "time_constant")
+    result = identify(start, data, IdentifyConfig(params, holdout_fraction=0.25, noise=noise), workers=1)
     s = result.series
     assert s is not None and (s.n_fit, s.n_heldout) == (3, 1)
     print(f"simulated {s.simulated_s:.0f} s, Jacobians {result.jacobians}, {result.wall_s:.1f} s")
@@ -301,7 +339,7 @@ def test_the_target_experiment_300_samples():
     )
     noise = 0.3e-3
     data = simulate_measurements(true, 300, noise, seed=15)
-    result = identify(start, data, ["shear_modulus", "area_scale", "tip_mass"], noise=noise, log=print)
+    result = identify(start, data, IdentifyConfig(("shear_modulus", "area_scale", "tip_mass"), noise=noise), log=print)
     print(f"wall {result.wall_s:.0f} s, FE solves {result.fe_solves}, Jacobians {result.jacobians}")
     assert result.identifiable
     for e in result.estimates:

@@ -205,12 +205,14 @@ def test_model_form_table():
     assert by[("shear_coefficient_cowper", 0.0)].mean_mm < by[("shear_coefficient_solid_disc", 0.0)].mean_mm
 
 
-def test_verify_quick_cli_writes_json(tmp_path):
+def test_verify_quick_cli_writes_json(tmp_path, quick_case_names):
     out = tmp_path / "v.json"
     png = tmp_path / "c.png"
     assert main(["verify", "--quick", "--json", str(out), "--plot", str(png)]) == 0
     doc = json.loads(out.read_text())
     assert doc["passed"] is True
+    # the family table yields exactly the cases the quick run had before it existed, in the same order
+    assert tuple(c["name"] for c in doc["cases"]) == quick_case_names and "only" not in doc
     keys = {"name", "quantity", "reference", "computed", "abs_error", "rel_error", "tolerance", "passed"}
     assert all(keys <= set(c) for c in doc["cases"])
     prefixes = (
