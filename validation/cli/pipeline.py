@@ -10,6 +10,8 @@ from validation.cli._common import add_arm_option, arm_from_args, console
 from validation.cli.train import check_device
 from validation.defaults import OUT_DIR
 from validation.pipeline import Pipeline, PipelineConfig
+from validation.pipeline.variants import REDUCED, TIME, TIME_RAND
+from validation.studies.evaluation.registry import RRL
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -62,10 +64,10 @@ def run(args: argparse.Namespace) -> int:
 def time_verdict(ladder: list[dict]) -> str:
     """One line: RRL's MAE range on the FE in time by training level (moving targets, 0-300 g)."""
     parts = []
-    for level, randomised, label in (("reduced", False, "static"), ("reduced_time", False, "in time"),
-                                     ("reduced_time", True, "in time, randomised")):  # fmt: skip
+    for variant, label in ((REDUCED, "static"), (TIME, "in time"), (TIME_RAND, "in time, randomised")):
+        cell = (variant.level, variant.randomised, RRL, "fem_time")
         mae = [r["mae_mm"] for r in ladder if (r["train_level"], r["randomised"], r["policy"], r["eval_plant"])
-               == (level, randomised, "rrl", "fem_time") and r["mae_mm"] is not None]  # fmt: skip
+               == cell and r["mae_mm"] is not None]  # fmt: skip
         if mae:
             parts.append(f"trained {label} {min(mae):.1f}-{max(mae):.1f} mm")
     return "RRL on the FE in time (moving targets): " + ";  ".join(parts) if parts else ""

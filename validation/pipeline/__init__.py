@@ -1,5 +1,16 @@
 """`softarm pipeline`: the whole study on one arm, its stages, their cache, its summary and its report."""
 
-from validation.pipeline.run import PRIORS, Pipeline, PipelineConfig
+from validation.pipeline.context import PRIORS, PipelineConfig, PipelineContext
+from validation.pipeline.run import Pipeline
+from validation.pipeline.variants import VARIANTS, Variant, run_name, variant_named
 
-__all__ = ["PRIORS", "Pipeline", "PipelineConfig"]
+__all__ = [
+    "PRIORS",
+    "VARIANTS",
+    "Pipeline",
+    "PipelineConfig",
+    "PipelineContext",
+    "Variant",
+    "run_name",
+    "variant_named",
+]

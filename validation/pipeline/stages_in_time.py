@@ -1,0 +1,235 @@
+"""The pipeline's stages in time: the evaluation in time, the reduced model in time, the fidelity ladder and the
+training efficiency in time.
+
+The evaluation in time runs the paper's policies and the model-based controllers on the static FE and on the FE in
+time; the calibration in time fits the reduced model in time on FE transients; the ladder evaluates each training
+variant's RRL and RL on both FE plants and on their own training level (the gap in time); the efficiency in time
+compares RRL and RL env steps to 5 mm on the FE in time. Each stage is a function of the `PipelineContext` and of
+earlier stages' results, cached as the static ones are (`validation.pipeline.stages_static`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from softarm_fem.provenance import write_json
+from validation.defaults import CALIBRATE_SUBDIR
+from validation.paper import TARGET_MAE_MM
+from validation.pipeline.cache import cached_stage, file_hash, stage_hash, with_key
+from validation.pipeline.context import PipelineConfig, PipelineContext
+from validation.pipeline.results import TrainRun
+from validation.pipeline.variants import Variant, training_level
+from validation.studies.evaluation.policies import policy_name
+from validation.studies.evaluation.registry import RL, RRL
+
+if TYPE_CHECKING:
+    from fidelity_levels.reduced_time import ReducedTimeFitConfig
+    from training.config import Prior
+    from validation.studies.evaluation.in_time.run import TimeEvaluationConfig
+    from validation.studies.training_in_time.efficiency import TimeCrossing
+
+
+def time_fit_config(config: PipelineConfig) -> ReducedTimeFitConfig:
+    """The `ReducedTimeFitConfig` of the pipeline's sizes `config` (its defaults where a size is None)."""
+    from fidelity_levels.reduced_time import ReducedTimeFitConfig
+
+    c, base = config, ReducedTimeFitConfig()
+    train = base.train if c.time_transients is None else dataclasses.replace(base.train, n=c.time_transients)
+    holdout = base.holdout
+    if c.time_holdout_per_payload is not None:
+        holdout = dataclasses.replace(holdout, n=c.time_holdout_per_payload)
+    return dataclasses.replace(
+        base,
+        train=train,
+        holdout=holdout,
+        eigen_poses=base.eigen_poses if c.time_eigen_poses is None else c.time_eigen_poses,
+        iterations=base.iterations if c.time_fit_iterations is None else c.time_fit_iterations,
+    )
+
+
+def time_evaluation_config(config: PipelineConfig) -> TimeEvaluationConfig:
+    """The `TimeEvaluationConfig` of the pipeline's sizes `config` (`softarm evaluate --time`'s defaults where a
+    size is None)."""
+    from validation.studies.evaluation.in_time.run import LAP_TIMES, TimeEvaluationConfig
+
+    c = config
+    base = TimeEvaluationConfig()
+    return dataclasses.replace(
+        base,
+        points=base.points if c.time_points is None else c.time_points,
+        budget=base.budget if c.time_budget is None else c.time_budget,
+        payloads=base.payloads if c.time_payloads is None else tuple(c.time_payloads),
+        lap_times=LAP_TIMES if c.time_laps is None else tuple(c.time_laps),
+        control_hz=None if c.time_rates is None else tuple(c.time_rates),
+        effects_budget=c.time_effects_budget,
+    )
+
+
+def calibrate_in_time_stage(ctx: PipelineContext, static_artifact: str) -> dict[str, Any]:
+    """The reduced model in time on FE transients about the static artifact (`softarm calibrate --dynamics`, into
+    out/calibrate): calibration_time.json, with its key."""
+    from validation.studies.calibration.in_time import run_dynamic_calibration, write_outputs
+
+    cfg = time_fit_config(ctx.config)
+    cal_dir = ctx.out / CALIBRATE_SUBDIR
+    key = stage_hash(ctx.spec, "calibrate_time", cfg, file_hash(static_artifact))
+    path = ctx.out / "calibration_time.json"
+    if (hit := cached_stage(path, key)) is not None and Path(hit["artifact"]).exists():
+        ctx.reuse("calibrate_time")
+        return hit
+    n = sum(d.n * len(d.payload_levels or (None,)) for d in (cfg.train, cfg.holdout))  # each pair at every level
+    ctx.log(f"[calibrate in time] {n} FE transients, {cfg.eigen_poses} eigen-analyses, dynamic reduced model ...")
+    result = run_dynamic_calibration(cal_dir, ctx.spec, static_artifact, cfg, log=ctx.detail)
+    document = write_outputs(result, cal_dir, None)
+    write_json(path, with_key(document, key))
+    return with_key(document, key)
+
+
+def evaluate_in_time_stage(ctx: PipelineContext, policy_dirs: Mapping[str, str]) -> dict[str, Any]:
+    """Every controller on the static FE and on the FE in time (`softarm evaluate --time`; `policy_dirs`: policy
+    name -> directory): evaluate_time.json, the tracking and convergence figures; its JSON (without the key)."""
+    from validation.studies.evaluation.in_time.figures import plot_time_convergence, plot_time_tracking
+    from validation.studies.evaluation.in_time.run import evaluate_in_time
+    from validation.studies.evaluation.policies import load_policies
+
+    cfg = time_evaluation_config(ctx.config)
+    key = stage_hash(
+        ctx.spec,
+        "evaluate_time",
+        cfg,
+        sorted(policy_dirs.items()),
+        [file_hash(Path(d) / "policy.json") for d in policy_dirs.values()],
+    )
+    path = ctx.out / "evaluate_time.json"
+    if (hit := cached_stage(path, key)) is not None:
+        ctx.reuse("evaluate_time")
+        return {k: v for k, v in hit.items() if k != "stage_key"}
+    ctx.log("[evaluate in time] IK, Jacobian closed loop, RRL and RL on the static FE and the FE in time ...")
+    policies = load_policies(list(policy_dirs.values()), ctx.spec)
+
+    def progress(done: int, total: int, simulated: float) -> None:
+        if done == total or done % max(total // 10, 1) == 0:
+            ctx.detail(f"{done}/{total} episodes, {simulated:.0f} s simulated")
+
+    report = evaluate_in_time(ctx.spec, policies, cfg, progress=progress)
+    if "moving" in cfg.tasks:
+        plot_time_tracking(report, ctx.figures / "time_tracking.png")
+    if "points" in cfg.tasks:
+        plot_time_convergence(report, ctx.figures / "time_convergence.png")
+    document = report.to_dict()
+    write_json(path, with_key(document, key))
+    return document
+
+
+def ladder_variant_stage(
+    ctx: PipelineContext, variant: Variant, artifact: str, dirs: Mapping[str, str], in_time: Mapping[str, Any]
+) -> dict[str, Any]:
+    """One row group of the fidelity ladder: the variant's policies on both FE plants (moving targets at the arm's
+    rate; for the paper's variant `in_time`, the evaluation in time, already holds them), and on their own
+    training level: ladder_<variant>.json, with its key.
+
+    Args:
+        ctx: the pipeline's context.
+        variant: the training variant.
+        artifact: the calibrated artifact of its level (the static one for a static level).
+        dirs: its policies, policy name -> directory.
+        in_time: the evaluation in time's JSON (`evaluate_in_time_stage`).
+    """
+    from validation.studies.evaluation.in_time.run import evaluate_in_time
+    from validation.studies.evaluation.policies import load_policies
+    from validation.studies.training_in_time.ladder import ladder_config, training_level_mae
+
+    cfg = ladder_config(time_evaluation_config(ctx.config), ctx.spec, [RRL, RL])
+    hashes = [file_hash(Path(d) / "policy.json") for d in dirs.values()]
+    key = stage_hash(ctx.spec, "ladder", variant.name, cfg, sorted(dirs.items()), hashes, file_hash(artifact))
+    path = ctx.out / f"ladder_{variant.name}.json"
+    if (hit := cached_stage(path, key)) is not None:
+        ctx.reuse(f"ladder {variant.name}")
+        return hit
+    policies = load_policies(list(dirs.values()), ctx.spec)
+    report: Mapping[str, Any] = in_time
+    if not variant.main:
+        ctx.log(f"[ladder] RRL and RL trained on {variant.level} ({variant.name}) on both FE plants ...")
+        report = evaluate_in_time(ctx.spec, policies, cfg).to_dict()
+    level = training_level(variant, ctx.spec, artifact, ctx.config.device)
+    own = []
+    for name, policy in policies.items():
+        for (traj, g), mae in training_level_mae(policy, level, ctx.spec, cfg).items():
+            own.append({"policy": name, "trajectory": traj, "payload_g": g, "mae_mm": mae})
+    document = {"variant": variant.name, "rows": report["rows"], "training_level_mae_mm": own}
+    write_json(path, with_key(document, key))
+    return with_key(document, key)
+
+
+def ladder_stage(
+    ctx: PipelineContext, groups: Mapping[Variant, Mapping[str, Any]]
+) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """(ladder rows, gap rows) of summary.json from each variant's `ladder_variant_stage` document."""
+    from validation.studies.training_in_time.ladder import LadderRow, gap_rows, ladder_rows
+
+    rate = 1.0 / ctx.spec.control.period
+    rows: list[LadderRow] = []
+    own: dict[tuple[str, str, bool, str, float], float] = {}  # (policy, level, randomised, trajectory, payload [g])
+    for variant, doc in groups.items():
+        rows += ladder_rows(doc, variant.controllers, variant.level, variant.randomised, rate)
+        for r in doc["training_level_mae_mm"]:
+            own[(r["policy"], variant.level, variant.randomised, r["trajectory"], float(r["payload_g"]))] = r["mae_mm"]
+    gaps = gap_rows(rows, own)
+    return [dataclasses.asdict(r) for r in rows], [dataclasses.asdict(g) for g in gaps]
+
+
+def efficiency_in_time_stage(ctx: PipelineContext, runs: Mapping[Prior, TrainRun]) -> dict[str, Any]:
+    """RRL vs RL env steps to 5 mm on the FE in time: each run's checkpoints (`runs`: prior -> run in time),
+    bisected on the FE in time: efficiency_time.json; its JSON (without the key)."""
+    from training.efficiency import ratio_interval
+    from validation.studies.training_in_time.efficiency import time_crossings
+
+    c = ctx.config
+    thresholds = (TARGET_MAE_MM, 10.0)  # 5 mm (the paper's), and 10 mm in case 5 mm is out of both budgets
+    key = stage_hash(ctx.spec, "efficiency_time", sorted((p, r.stage_key) for p, r in runs.items()),
+                     c.time_fe_targets_per_payload, thresholds)  # fmt: skip
+    path = ctx.out / "efficiency_time.json"
+    if (hit := cached_stage(path, key)) is not None:
+        ctx.reuse("efficiency_time")
+        return {k: v for k, v in hit.items() if k != "stage_key"}
+    ctx.log("[efficiency in time] checkpoints of the runs in time on the FE in time (bisection to 5 mm) ...")
+    found: dict[float, dict[str, TimeCrossing]] = {t: {} for t in thresholds}  # [mm] -> policy
+    for prior, run in runs.items():  # one run's checkpoints, simulated once for both thresholds
+        crossings = time_crossings(run.directory, ctx.spec, thresholds, c.time_fe_targets_per_payload, log=ctx.detail)
+        for t, crossing in zip(thresholds, crossings, strict=True):
+            found[t][policy_name(prior)] = crossing
+    document: dict[str, Any] = {}
+    for t in thresholds:
+        k = f"{t:g}mm"
+        document[f"{RRL}_steps_to_{k}"] = found[t][RRL].interval
+        document[f"{RL}_steps_to_{k}"] = found[t][RL].interval
+        document[f"ratio_interval_{k}"] = ratio_interval([found[t][RRL].interval], [found[t][RL].interval])
+    document.update(
+        {
+            "budgets": {policy_name(p): r.env_steps for p, r in runs.items()},
+            "wall_s": {policy_name(p): r.wall_s for p, r in runs.items()},
+            "runs": {name: f.to_json() for name, f in found[TARGET_MAE_MM].items()},
+            "runs_10mm": {name: f.to_json() for name, f in found[10.0].items()},
+            "note": (
+                "[lo, hi] env steps: the first checkpoint found at or below the threshold's held-out MAE on the FE "
+                "in time and the one before it; null: the last checkpoint is above it (more than the whole "
+                "budget is needed)"
+            ),
+        }
+    )
+    write_json(path, with_key(document, key))
+    return document
+
+
+__all__ = [
+    "calibrate_in_time_stage",
+    "efficiency_in_time_stage",
+    "evaluate_in_time_stage",
+    "ladder_stage",
+    "ladder_variant_stage",
+    "time_evaluation_config",
+    "time_fit_config",
+]

@@ -1,0 +1,197 @@
+"""The pipeline's training variants: one `Variant` record each, and everything a variant decides about a run.
+
+A variant is a level to train on and the way to train there: the static reduced model (the paper's: every seed,
+Table 1 and the evaluation in time), PCC, the reduced model in time, and that with domain randomisation (the
+fidelity ladder's rows, one seed each). `VARIANTS` is the one list of them; `run_name`, `train_config` and
+`training_level` are the one place that turns a variant into a policy directory, a `TrainConfig` and a level.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, TypeAlias
+
+from softarm_fem import ArmSpec
+from softarm_fem.errors import SoftarmInputError
+from validation.pipeline.context import PipelineConfig
+from validation.studies.evaluation.policies import policy_name
+from validation.studies.evaluation.registry import IK_OPEN_LOOP, JACOBIAN_CLOSED_LOOP, RL, RRL
+
+if TYPE_CHECKING:  # the levels and training (torch, rsl-rl) are imported only by the stages that need them
+    from fidelity_levels.protocol import TorchLevel
+    from fidelity_levels.reduced_time import ReducedTimeModel
+    from fidelity_levels.registry import LevelName
+    from training.config import Prior, TrainConfig
+
+    TrainingLevel: TypeAlias = TorchLevel | ReducedTimeModel
+    """What a variant trains on: a static level that runs in torch (a `fidelity_levels.protocol.FidelityLevel`), or
+    the level in time that `training.runner.train` trains on (the reduced model in time, a
+    `fidelity_levels.protocol.TimePlant`)."""
+
+EVAL_RATIO = 1.1
+"""Geometric spacing of every run's held-out evaluations: a threshold crossing is resolved within 10 %."""
+
+
+@dataclass(frozen=True)
+class Variant:
+    """One training variant of the pipeline (see the module docstring)."""
+
+    name: str  # in stage keys, ladder_<name>.json and logs: "reduced", "pcc", "time", "time_rand"
+    level: LevelName  # the level it trains on (the ladder's `train_level`): "reduced", "pcc" or "reduced_time"
+    in_time: bool  # trains in time (the MDP in time, at the arm's control period), on the calibration in time
+    randomised: bool  # trains with domain randomisation (in time only)
+    infix: str  # of its policy directories' names: rrl<infix>-s0
+    budgets: Callable[[PipelineConfig], tuple[int, int]]  # [env steps] (RRL, RL) budgets from the pipeline's sizes
+    controllers: tuple[str, ...]  # the controllers of its ladder rows
+    from_artifact: bool = True  # its level is loaded from a calibrated artifact (False: built from the arm alone)
+    # the paper's variant: every seed; Table 1 and the evaluation in time use its policies, so that evaluation
+    # already holds its ladder rows (and the model-based baselines' beside them)
+    main: bool = False
+
+    def budget(self, config: PipelineConfig, prior: Prior) -> int:
+        """The env steps [-] of a run with `prior` ("ik": RRL, "none": RL) at the pipeline's sizes `config`."""
+        rrl, rl = self.budgets(config)
+        return rrl if prior == "ik" else rl
+
+
+REDUCED = Variant(
+    "reduced",
+    "reduced",
+    in_time=False,
+    randomised=False,
+    infix="",
+    budgets=lambda c: (c.rrl_steps, c.rl_steps),
+    controllers=(RRL, RL, JACOBIAN_CLOSED_LOOP, IK_OPEN_LOOP),  # its ladder rows also hold the model-based baselines
+    main=True,
+)
+"""The paper's: the static reduced model, every seed; Table 1 and the evaluation in time use its policies."""
+PCC = Variant(
+    "pcc",
+    "pcc",
+    in_time=False,
+    randomised=False,
+    infix="-pcc",
+    budgets=lambda c: (c.pcc_rrl_steps, c.pcc_rl_steps),
+    controllers=(RRL, RL),
+    from_artifact=False,
+)
+"""The PCC model (the ladder's lowest rung)."""
+TIME = Variant(
+    "time",
+    "reduced_time",
+    in_time=True,
+    randomised=False,
+    infix="-time",
+    budgets=lambda c: (c.time_rrl_steps, c.time_rl_steps),
+    controllers=(RRL, RL),
+)
+"""The reduced model in time (its runs also give the training efficiency in time)."""
+TIME_RAND = Variant(
+    "time_rand",
+    "reduced_time",
+    in_time=True,
+    randomised=True,
+    infix="-time-rand",
+    budgets=lambda c: (c.time_rrl_steps, c.time_rl_steps),
+    controllers=(RRL, RL),
+)
+"""The reduced model in time with domain randomisation."""
+
+VARIANTS: tuple[Variant, ...] = (REDUCED, PCC, TIME, TIME_RAND)
+"""Every training variant, in the ladder's row order."""
+VARIANT_NAMES: tuple[str, ...] = tuple(v.name for v in VARIANTS)
+"""Their names."""
+LADDER_VARIANTS: tuple[Variant, ...] = tuple(v for v in VARIANTS if not v.main)
+"""The variants trained for the ladder only (one seed per prior)."""
+
+
+def variant_named(name: str) -> Variant:
+    """The variant called `name`.
+
+    Raises:
+        SoftarmInputError: no variant has that name (the message lists the valid ones).
+    """
+    for v in VARIANTS:
+        if v.name == name:
+            return v
+    raise SoftarmInputError(f"unknown training variant {name!r}; valid variants: {', '.join(VARIANT_NAMES)}")
+
+
+def run_name(prior: Prior, seed: int, variant: Variant = REDUCED) -> str:
+    """The policy directory name of a run: rrl-s0 (static reduced), rrl-pcc-s0, rrl-time-s0, rrl-time-rand-s0."""
+    return f"{policy_name(prior)}{variant.infix}-s{seed}"
+
+
+def train_config(config: PipelineConfig, spec: ArmSpec, prior: Prior, seed: int, variant: Variant) -> TrainConfig:
+    """The `TrainConfig` of one run: defaults, with the pipeline's prior, seed, budget and environments; the held-out
+    evaluations geometrically spaced (within 10 %), so that steps-to-threshold is resolved.
+
+    Args:
+        config: the pipeline's sizes (the budget, the checkpoints for the FE curve, training in time on moving
+            targets).
+        spec: the arm (its control period, for a variant in time).
+        prior: "ik" (RRL) or "none" (RL).
+        seed: the run's seed.
+        variant: what it trains on.
+    """
+    from training.config import RandomisationConfig, RunnerConfig, TrainConfig
+
+    base = TrainConfig()
+    env = dataclasses.replace(base.env, prior=prior)
+    if variant.in_time:
+        env = dataclasses.replace(
+            env,
+            control_period=float(spec.control.period),
+            moving_target=config.time_moving_target,
+            randomisation=RandomisationConfig() if variant.randomised else None,
+        )
+    steps = variant.budget(config, prior)
+    cfg = dataclasses.replace(base, env=env, total_env_steps=steps, seed=seed, eval_ratio=EVAL_RATIO)
+    # checkpoints spread over the run, for the FE learning curve
+    interval = max(1, cfg.num_iterations // max(config.fe_checkpoints, 1))
+    return dataclasses.replace(cfg, runner=dataclasses.replace(RunnerConfig(), save_interval=interval))
+
+
+def training_level(variant: Variant, spec: ArmSpec, artifact: str, device: str) -> TrainingLevel:
+    """The level a variant trains on: PCC, the static reduced model, or the reduced model in time.
+
+    The one place that builds a variant's level (the training stage and the ladder's own-level MAE both call it),
+    by the level's name `variant.level`: where a registry of levels builds them, this is the function to point at it.
+
+    Args:
+        variant: the variant.
+        spec: the arm.
+        artifact: the calibrated artifact of its level (the static one, or the one in time; unused for PCC).
+        device: the torch device of the level's parameters.
+    """
+    if variant.level == "pcc":
+        from fidelity_levels import PCCModel
+
+        return PCCModel(spec)
+    if variant.level == "reduced":
+        from fidelity_levels.reduced import ReducedModel
+
+        return ReducedModel.load(artifact, spec).to(device)
+    assert variant.level == "reduced_time", variant
+    from fidelity_levels.reduced_time import ReducedTimeModel
+
+    return ReducedTimeModel.load(artifact, spec, map_location=device)
+
+
+__all__ = [
+    "EVAL_RATIO",
+    "LADDER_VARIANTS",
+    "PCC",
+    "REDUCED",
+    "TIME",
+    "TIME_RAND",
+    "VARIANTS",
+    "VARIANT_NAMES",
+    "Variant",
+    "run_name",
+    "train_config",
+    "training_level",
+    "variant_named",
+]
