@@ -158,7 +158,7 @@ def training_level(variant: Variant, spec: ArmSpec, artifact: str, device: str) 
     """The level a variant trains on: PCC, the static reduced model, or the reduced model in time.
 
     The one place that builds a variant's level (the training stage and the ladder's own-level MAE both call it),
-    by the level's name `variant.level`: where a registry of levels builds them, this is the function to point at it.
+    from the level registry (`fidelity_levels.registry.make_level`) by the level's name `variant.level`.
 
     Args:
         variant: the variant.
@@ -166,18 +166,18 @@ def training_level(variant: Variant, spec: ArmSpec, artifact: str, device: str) 
         artifact: the calibrated artifact of its level (the static one, or the one in time; unused for PCC).
         device: the torch device of the level's parameters.
     """
-    if variant.level == "pcc":
-        from fidelity_levels import PCCModel
-
-        return PCCModel(spec)
-    if variant.level == "reduced":
-        from fidelity_levels.reduced import ReducedModel
-
-        return ReducedModel.load(artifact, spec).to(device)
-    assert variant.level == "reduced_time", variant
+    from fidelity_levels.protocol import TorchLevel
     from fidelity_levels.reduced_time import ReducedTimeModel
+    from fidelity_levels.registry import make_level
 
-    return ReducedTimeModel.load(artifact, spec, map_location=device)
+    level: object = (
+        make_level("pcc", spec)
+        if variant.level == "pcc"
+        else make_level(variant.level, spec, artifact, map_location=device)
+    )
+    if not isinstance(level, TorchLevel | ReducedTimeModel):
+        raise TypeError(f"variant {variant.name!r} trains on {variant.level!r}, which is not a level torch trains on")
+    return level
 
 
 __all__ = [
