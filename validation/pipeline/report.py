@@ -3,23 +3,35 @@
 report.md reads like a paper: a headline (the key numbers and the verdict on each target), then the fidelity
 ladder and Table 1, the sim-to-sim gap beside the ground truth's own uncertainty, training efficiency, the PCC
 error budget and the reduced model's calibration; the verification of the ground truth is summarised in one line
-up front and tabulated in full in the appendix.
+up front and tabulated in full in the appendix. The tables and sections are `validation.pipeline.report_tables`,
+which docs/results.md shares.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from softarm_fem.provenance import write_atomic
 from validation import paper
 from validation.pipeline.report_ladder import ladder_section
-from validation.pipeline.results import EfficiencySummary, FECurve, PipelineSummary, TrainRun
+from validation.pipeline.report_tables import (
+    calibration_section,
+    efficiency_section,
+    gap_section,
+    headline_section,
+    identification_section,
+    ladder_and_table1_section,
+    pcc_section,
+    time_section,
+    verification_appendix,
+    verification_summary_section,
+)
+from validation.pipeline.results import FECurve, PipelineSummary, TrainRun
 from validation.plots import pyplot, save_figure
 from validation.studies.calibration.static import CalibrationSummary
-from validation.studies.evaluation.static.run import GapRow, TrackingRow
+from validation.studies.evaluation.static.run import GapRow
 from validation.studies.verification.report import VerificationReport
 
 
@@ -79,35 +91,6 @@ def plot_gap(gap: list[GapRow], path: Path) -> Path:
     return save_figure(fig, path)
 
 
-def _fmt(v: float | None, digits: int = 1) -> str:
-    return "—" if v is None or not np.isfinite(v) else f"{v:.{digits}f}"
-
-
-def _range(values: list[float], digits: int = 1, unit: str = " mm") -> str:
-    """ "a–b mm" over finite values ("—" if none)."""
-    vals = [v for v in values if v is not None and np.isfinite(v)]
-    if not vals:
-        return "—"
-    lo, hi = min(vals), max(vals)
-    return (
-        f"{lo:.{digits}f}{unit}"
-        if f"{lo:.{digits}f}" == f"{hi:.{digits}f}"
-        else f"{lo:.{digits}f}–{hi:.{digits}f}{unit}"
-    )
-
-
-def _table(header: list[str], rows: list[list[str]]) -> list[str]:
-    return ["| " + " | ".join(header) + " |", "|" + "---|" * len(header), *("| " + " | ".join(r) + " |" for r in rows)]
-
-
-def _tracking(summary: PipelineSummary, controller: str, plant: str) -> list[TrackingRow]:
-    return [r for r in summary.table1 if (r.controller, r.plant) == (controller, plant)]
-
-
-def _paper_values(controller: str) -> list[float]:
-    return [v for (_, c), rows in paper.TABLE1_MM.items() if c == controller for v in rows.values()]
-
-
 def write_report(path: Path, summary: PipelineSummary, verify: VerificationReport, cal: CalibrationSummary) -> Path:
     """report.md (see the module docstring for its order)."""
     lines = [
@@ -121,322 +104,17 @@ def write_report(path: Path, summary: PipelineSummary, verify: VerificationRepor
         "",
     ]
     lines += identification_section(summary.identification)
-    lines += _headline(summary, verify, cal)
+    lines += headline_section(summary, verify, cal)
     lines += ladder_section(summary)
-    lines += _ladder_and_table1(summary, cal)
-    lines += _gap_section(summary, verify)
-    lines += _time_section(summary)
-    lines += _efficiency_section(summary.efficiency)
-    lines += _pcc_section(summary)
-    lines += _calibration_section(cal)
-    lines += _verification_summary(verify)
-    lines += _verification_appendix(verify)
+    lines += ladder_and_table1_section(summary, cal)
+    lines += gap_section(summary, verify.model_form)
+    lines += time_section(summary)
+    lines += efficiency_section(summary.efficiency)
+    lines += pcc_section(summary)
+    lines += calibration_section(cal)
+    lines += verification_summary_section(verify)
+    lines += verification_appendix(verify)
     return write_atomic(path, "\n".join(lines) + "\n")
 
 
-# --------------------------------------------------------------------------------------------- identification
-def identification_section(ident: dict[str, Any]) -> list[str]:
-    """The arm identified from `--data` (`pipeline_identify.identify_stage`'s summary; nothing for {}): where from,
-    the parameters, the residuals."""
-    if not ident:
-        return []
-    lines = [
-        "## The arm, identified from measurements",
-        "",
-        f"Every stage below runs on `{ident['arm_file']}` (arm `{ident['identified_spec_hash']}`), the FE model "
-        f"fitted to `{ident['data']}` from the start arm `{ident['start_spec_hash']}`: {ident['summary']}."
-        + ("" if ident.get("converged", True) else " **The fit stopped before converging.**"),
-        "",
-        "| parameter | unit | start | identified | std error |",
-        "|---|---|---:|---:|---:|",
-    ]
-    for p in ident["parameters"]:
-        se = "left at start" if p["std_error"] is None else f"{p['std_error']:.3g}"
-        lines.append(f"| {p['name']} | {p['unit']} | {p['start']:.6g} | {p['value']:.6g} | {se} |")
-    lines.append("")
-    for u in ident.get("unidentifiable", []):
-        lines.append(f"- left at its start value: `{u['name']}`: {u['reason']}")
-    return [*lines, ""] if ident.get("unidentifiable") else lines
-
-
-# ------------------------------------------------------------------------------------------------------ in time
-def _time_section(summary: PipelineSummary) -> list[str]:
-    """The evaluation in time: its tables (`validation.studies.evaluation.in_time.figures.time_markdown`)."""
-    from validation.studies.evaluation.in_time.figures import time_markdown
-    from validation.studies.evaluation.in_time.results import TimeReport
-
-    lines = ["## 3. Controllers in time: the static FE vs the FE with inertia, lag, creep and the sensor", ""]
-    if not summary.time_evaluation:
-        return [*lines, "Not run.", ""]
-    report = TimeReport.from_dict(summary.time_evaluation)
-    lines += [
-        "Each controller decides once per control period from the measured tip; `fem_static` is today's static "
-        "ground truth (a static FE solve per step), `fem_time` the FE model in time with every effect on. "
-        "Figures: `figures/time_tracking.png`, `figures/time_convergence.png`.",
-        "",
-        time_markdown(report),
-    ]
-    if report.failures:
-        lines += [f"Episodes that did not finish: {len(report.failures)} ({'; '.join(report.failures[:3])}).", ""]
-    return lines
-
-
-# --------------------------------------------------------------------------------------------------- headline
-def _headline(summary: PipelineSummary, verify: VerificationReport, cal: CalibrationSummary) -> list[str]:
-    """The abstract: what was measured, the key numbers beside the paper's, and each target's verdict."""
-    rrl_fe = [r.mae_mm for r in _tracking(summary, "rrl", "fem")]
-    rl_fe = [r.mae_mm for r in _tracking(summary, "rl", "fem")]
-    ik_fe = [r.mae_mm for r in _tracking(summary, "ik_open_loop", "fem")]
-    gaps = [abs(g.gap_mm) for g in summary.gap]
-    spread = [r.mean_mm for r in verify.model_form]
-    n_pass = sum(c.passed for c in verify.cases)
-    ratio = summary.efficiency.steps_ratio_5mm
-    abstract = (
-        f"The FE ground truth passes {n_pass} of {len(verify.cases)} verification cases. On it, the calibrated "
-        f"reduced model predicts held-out tips to {cal.reduced_holdout_mae_mm:.3f} mm (PCC: "
-        f"{cal.pcc_holdout_mae_mm:.1f} mm). Tracking the paper's circle and Viviani curve at "
-        f"{_range(list(paper.PAYLOADS_G), 0, ' g')}, the RRL policy trained on the reduced model reaches "
-        f"{_range(rrl_fe, 2)} on FE (paper: {_range(_paper_values('rrl'))}), RL {_range(rl_fe, 2)} (paper: "
-        f"{_range(_paper_values('rl'))}), and the PCC IK open loop {_range(ik_fe)} (paper: "
-        f"{_range(_paper_values('ik_open_loop'))}). The sim-to-sim gap is at most "
-        f"{_fmt(max(gaps) if gaps else None, 3)} mm, against a model-form spread of the ground truth itself of "
-        f"{_range(spread, 2)}. RRL needs {_fmt(ratio, 3)} of RL's env steps to reach "
-        f"{paper.TARGET_MAE_MM:g} mm on the reduced model (paper: {paper.STEPS_RATIO:g})."
-    ) + _time_headline(summary)
-    return ["## Headline", "", abstract, "", *_targets(summary), ""]
-
-
-def _time_headline(summary: PipelineSummary) -> str:
-    """One sentence on the moving targets in time: each controller's MAE range, static FE vs FE in time, at the
-    first control rate (the arm's own)."""
-    rows = summary.time_evaluation.get("rows", []) if summary.time_evaluation else []
-    moving = [r for r in rows if r["task"] == "moving" and r["effects"] in ("none", "all")]
-    if not moving:
-        return ""
-    rate = moving[0]["control_hz"]
-    parts = []
-    for c in dict.fromkeys(r["controller"] for r in moving):
-        mae = {
-            p: [r["mae_mm"] for r in moving if (r["controller"], r["plant"], r["control_hz"]) == (c, p, rate)]
-            for p in ("fem_static", "fem_time")
-        }
-        if all(mae.values()) and not any(v is None for vs in mae.values() for v in vs):
-            parts.append(f"{c} {_range(mae['fem_static'], 1)} static, {_range(mae['fem_time'], 1)} in time")
-    return (
-        f" On moving targets at {rate:g} Hz, deciding from the measured tip (section 3): " + "; ".join(parts) + "."
-        if parts
-        else ""
-    )
-
-
-def _targets(summary: PipelineSummary) -> list[str]:
-    """Each target, said plainly as met or missed."""
-    worst = max((r.mae_mm for r in _tracking(summary, "rrl", "fem")), default=float("nan"))
-    gaps = [abs(g.gap_mm) for g in summary.gap if g.policy == "rrl"]
-    ratio = summary.efficiency.steps_ratio_5mm
-    target, gap_target = paper.TARGET_MAE_MM, paper.TARGET_GAP_MM
-    return [
-        f"- RRL MAE on FE ≤ {target:g} mm at every payload on both trajectories: "
-        f"{'met' if worst <= target else 'MISSED'} (worst {worst:.2f} mm).",
-        f"- sim-to-sim gap ≤ {gap_target:g} mm: {'met' if gaps and max(gaps) <= gap_target else 'MISSED'} "
-        f"(largest |gap| {max(gaps) if gaps else float('nan'):.2f} mm).",
-        f"- RRL reaches {target:g} mm in ≤ {paper.TARGET_STEPS_RATIO:g} of RL's env steps: "
-        + (
-            "met"
-            if ratio is not None and ratio <= paper.TARGET_STEPS_RATIO
-            else "MISSED"
-            if ratio is not None
-            else f"not measurable (one of them did not reach {target:g} mm within its budget)"
-        )
-        + (f" (ratio {ratio:.3f})." if ratio is not None else "."),
-        f"- FE verification: {'passed' if summary.verify_passed else 'FAILED'}.",
-    ]
-
-
-# ------------------------------------------------------------------------------------------ ladder, Table 1
-def _ladder_and_table1(summary: PipelineSummary, cal: CalibrationSummary) -> list[str]:
-    """The fidelity ladder (each level against FE), then Table 1 beside the paper's."""
-    lines = [
-        "## 1. The fidelity ladder and Table 1",
-        "",
-        "Each cheaper level against the FE ground truth: its tip for the same pressures (held-out random poses and "
-        "the trajectories' PCC IK poses), and its own IK applied open loop on FE.",
-        "",
-    ]
-    rows = []
-    for level in dict.fromkeys(r.level for r in summary.validation):
-        forward = [r.mae_mm for r in summary.validation if (r.level, r.metric) == (level, "forward")]
-        ik = [r.mae_mm for r in summary.validation if (r.level, r.metric) == (level, "ik_open_loop")]
-        held_out = cal.pcc_holdout_mae_mm if level == "pcc" else cal.reduced_holdout_mae_mm
-        rows.append([level, f"{held_out:.3f}", _range(forward, 2, ""), _range(ik, 2, "")])
-    header = ["level", "held-out MAE [mm]", "forward MAE on trajectories [mm]", "open-loop IK MAE on FE [mm]"]
-    lines += _table(header, rows)
-    lines += ["", "**Table 1**: tracking MAE [mm] on the reduced model and on the FE ground truth.", ""]
-    lines += _table1(summary.table1)
-    return lines + ["![fig6](figures/fig6_tracking_viviani.png)", "", "![fig7](figures/fig7_tracking_circle.png)", ""]
-
-
-def _table1(rows: list[TrackingRow]) -> list[str]:
-    plants = list(dict.fromkeys(r.plant for r in rows))
-    controllers = list(dict.fromkeys(r.controller for r in rows))
-    mae = {(r.trajectory, r.payload_g, r.controller, r.plant): r.mae_mm for r in rows}
-    lines: list[str] = []
-    for traj in dict.fromkeys(r.trajectory for r in rows):
-        header = ["payload [g]"] + [f"{c} on {p}" for c in controllers for p in plants]
-        header += ["paper RL", "paper RRL", "paper IK"]
-        body = []
-        for g in sorted({r.payload_g for r in rows if r.trajectory == traj}):
-            cells = [f"{mae[(traj, g, c, p)]:.2f}" for c in controllers for p in plants]
-            published = paper.TABLE1_MM
-            cells += [_fmt(published.get((traj, c), {}).get(int(round(g)))) for c in ("rl", "rrl", "ik_open_loop")]
-            body.append([f"{g:g}", *cells])
-        lines += [f"**{traj}**", "", *_table(header, body), ""]
-    return lines
-
-
-# ------------------------------------------------------------------------------------------------------ gap
-def _gap_section(summary: PipelineSummary, verify: VerificationReport) -> list[str]:
-    """The sim-to-sim gap beside the ground truth's model-form uncertainty."""
-    lines = ["## 2. Sim-to-sim gap (MAE on FE − MAE on reduced) beside the ground truth's uncertainty", ""]
-    rows = [[g.policy, g.trajectory, f"{g.payload_g:g}", f"{g.gap_mm:+.2f}"] for g in summary.gap]
-    lines += _table(["policy", "trajectory", "payload [g]", "gap [mm]"], rows)
-    if verify.model_form:
-        lines += [
-            "",
-            "For scale, the ground truth's own model-form uncertainty: how far the FE tip moves when one modelling "
-            "choice a researcher could defend is changed (mean / max over random poses). A gap far below this says "
-            "the reduced model is faithful to this FE model; it says nothing about a real arm, whose distance from "
-            "any of these models is larger.",
-            "",
-        ]
-        rows = [
-            [r.choice, f"{r.payload_g:g}", _fmt(r.mean_mm, 2), _fmt(r.max_mm, 2), r.reason] for r in verify.model_form
-        ]
-        lines += _table(["choice", "payload [g]", "mean [mm]", "max [mm]", "why the default"], rows)
-    return lines + ["", "![gap](figures/sim_to_sim_gap.png)", ""]
-
-
-# ----------------------------------------------------------------------------------------------- efficiency
-def _efficiency_section(eff: EfficiencySummary) -> list[str]:
-    lines = ["## 4. Training efficiency (paper Fig. 8)", ""]
-    header = [
-        "method",
-        "seed",
-        "final MAE on reduced [mm]",
-        "final MAE on FE [mm]",
-        "steps to 10 mm (reduced)",
-        "steps to 5 mm (reduced)",
-        "steps to 5 mm (FE checkpoints)",
-        "wall [s]",
-    ]
-    rows = []
-    for name in ("rrl", "rl"):
-        for s in eff.method(name).seeds:
-            rows.append(
-                [
-                    name.upper(),
-                    str(s.seed),
-                    f"{s.final_mae_mm:.2f}",
-                    _fmt(s.final_fem_mae_mm, 2),
-                    f"{s.steps_to_mm_reduced['10'] or 'not reached'}",
-                    _interval(s.steps_to_mm_interval_reduced.get("5"), s.steps_to_mm_reduced["5"]),
-                    f"{s.steps_to_mm_fem['5'] or 'not reached'}",
-                    f"{s.wall_s:.0f}",
-                ]
-            )
-    lines += _table(header, rows)
-    lines += [
-        "",
-        f"RRL / RL env steps to 5 mm on the reduced model: {_fmt(eff.steps_ratio_5mm, 3)}"
-        + (
-            f" (between {eff.steps_ratio_5mm_interval[0]:.3f} and {eff.steps_ratio_5mm_interval[1]:.3f}: each "
-            "crossing lies between two held-out evaluations, a factor of at most 1.1 apart)"
-            if eff.steps_ratio_5mm_interval
-            else ""
-        )
-        + f" (paper: {paper.RRL_ITERATIONS:,} / {paper.RL_ITERATIONS:,} = {paper.STEPS_RATIO:g}).",
-        "",
-        "![fig8](figures/fig8_learning_curves.png)",
-        "",
-    ]
-    return lines
-
-
-def _interval(interval: list[int] | None, point: int | None) -> str:
-    """'lo–hi' env steps of a crossing (or the point alone for an older record; 'not reached')."""
-    if point is None:
-        return "not reached"
-    if not interval or interval[0] == interval[1]:
-        return f"{point}"
-    return f"{interval[0]:,}–{interval[1]:,}"
-
-
-# ---------------------------------------------------------------------------------------------- PCC prior
-def _pcc_section(summary: PipelineSummary) -> list[str]:
-    """The validation rows (paper Fig. 4) and the PCC error budget."""
-    lines = ["## 5. How far is the PCC prior from the ground truth? (paper Fig. 4)", ""]
-    rows = [
-        [r.level, r.metric, r.trajectory, f"{r.payload_g:g}", f"{r.mae_mm:.2f}", f"{r.max_mm:.2f}"]
-        for r in summary.validation
-    ]
-    lines += _table(["level", "metric", "trajectory", "payload [g]", "MAE [mm]", "max [mm]"], rows)
-    lines += ["", "Error budget of the PCC open-loop IK on the FE model (MAE [mm] with only these effects on):", ""]
-    budget = summary.budget
-    effects = list(dict.fromkeys(b.effects for b in budget))
-    mae = {(b.trajectory, b.payload_g, b.effects): b.mae_mm for b in budget}
-    rows = []
-    for traj in dict.fromkeys(b.trajectory for b in budget):
-        for g in sorted({b.payload_g for b in budget if b.trajectory == traj}):
-            rows.append([traj, f"{g:g}", *(f"{mae[(traj, g, e)]:.2f}" for e in effects)])
-    lines += _table(["trajectory", "payload [g]", *effects], rows)
-    return lines + ["", "![fig4](figures/fig4_ik_mae_vs_payload.png)", ""]
-
-
-# -------------------------------------------------------------------------------------------- calibration
-def _calibration_section(cal: CalibrationSummary) -> list[str]:
-    lines = [
-        "## 6. The calibrated reduced model",
-        "",
-        f"Held-out MAE against FE: {cal.reduced_holdout_mae_mm:.3f} mm (PCC: {cal.pcc_holdout_mae_mm:.1f} mm; "
-        f"physics part alone: {cal.physics_holdout_mae_mm:.2f} mm); {cal.failed_samples} failed FE samples.",
-        "",
-    ]
-    rows = [[f"{h.payload_g:g}", f"{h.mae_mm:.3f}", f"{h.max_mm:.3f}", f"{h.pcc_mae_mm:.1f}"] for h in cal.holdout]
-    lines += _table(["payload [g]", "reduced MAE [mm]", "reduced max [mm]", "PCC MAE [mm]"], rows)
-    return lines + [""]
-
-
-# ------------------------------------------------------------------------------------------- verification
-def _verification_summary(verify: VerificationReport) -> list[str]:
-    """One paragraph: the verdict, the failed cases by name, the mesh study; the table is in the appendix."""
-    n_pass = sum(c.passed for c in verify.cases)
-    failed = [c.name for c in verify.cases if not c.passed]
-    verdict = "All cases passed" if verify.passed else "SOME CASES FAILED"
-    line = f"**{verdict}** ({n_pass} of {len(verify.cases)}{'' if not failed else ': failed ' + ', '.join(failed)})."
-    lines = ["## 7. Verification of the FE ground truth", "", line + " The full table is in Appendix A."]
-    mc = verify.mesh_convergence
-    if mc is not None:
-        lines += [
-            "",
-            f"Mesh convergence on the arm (gravity + 300 g): observed order {_fmt(mc.observed_order, 2)}, "
-            f"GCI {_fmt(mc.gci_percent, 3)} % at the default mesh. ![mesh](figures/mesh_convergence.png)",
-        ]
-    return lines + [""]
-
-
-def _verification_appendix(verify: VerificationReport) -> list[str]:
-    rows = []
-    for c in verify.cases:
-        rows.append(
-            [
-                c.name,
-                c.quantity,
-                "—" if c.reference is None else f"{c.reference:.6g}",
-                f"{c.computed:.6g}",
-                "—" if c.abs_error is None or not np.isfinite(c.abs_error) else f"{c.abs_error:.3g}",
-                "—" if c.tolerance is None else f"{c.tolerance:.3g}",
-                "yes" if c.passed else "**no**",
-            ]
-        )
-    header = ["case", "quantity", "reference", "computed", "abs error", "tolerance", "pass"]
-    return ["## Appendix A. Verification cases", "", *_table(header, rows)]
+__all__ = ["identification_section", "plot_efficiency", "plot_gap", "write_report"]

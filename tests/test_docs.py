@@ -1,0 +1,58 @@
+"""The committed pages cannot go stale: docs/results.md and the README's headline table are exactly what
+`softarm results` writes from docs/summary.json, the README stays a front door (at most 10 KiB), and every relative
+link of README.md and docs/*.md points to a file that exists."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pytest
+
+from validation.pipeline.results_page import load_run, readme_block, results_markdown, splice_readme
+
+ROOT = Path(__file__).resolve().parents[1]
+DOCS = ROOT / "docs"
+README = ROOT / "README.md"
+README_MAX_BYTES = 10 * 1024
+PAGES = [README, *sorted(DOCS.glob("*.md"))]
+LINK = re.compile(r"!?\[[^\]]*\]\(([^)\s]+)(?:\s+\"[^\"]*\")?\)")
+FENCE = re.compile(r"```.*?```", re.DOTALL)
+REGENERATE = "softarm results docs/summary.json --out docs/results.md --readme README.md"
+
+
+@pytest.fixture(scope="module")
+def run():
+    return load_run(DOCS / "summary.json")
+
+
+def test_results_md_is_what_the_summary_gives(run):
+    assert (DOCS / "results.md").read_text() == results_markdown(run, DOCS / "results.md"), f"stale: run {REGENERATE}"
+
+
+def test_the_readme_headline_is_what_the_summary_gives(run):
+    text = README.read_text()
+    assert splice_readme(text, readme_block(run, README), README) == text, f"stale: run {REGENERATE}"
+
+
+def test_the_readme_is_a_front_door():
+    size = len(README.read_bytes())
+    assert size <= README_MAX_BYTES, f"README.md has {size} bytes; move detail into docs/ (at most {README_MAX_BYTES})"
+
+
+def _relative_links(page: Path) -> list[str]:
+    text = FENCE.sub("", page.read_text())
+    targets = [m.group(1) for m in LINK.finditer(text)]
+    return [t for t in targets if not re.match(r"[a-z][a-z0-9+.-]*:", t) and not t.startswith("#")]
+
+
+@pytest.mark.parametrize("page", PAGES, ids=lambda p: str(p.relative_to(ROOT)))
+def test_every_relative_link_points_to_a_file(page):
+    missing = [t for t in _relative_links(page) if not (page.parent / t.split("#")[0]).exists()]
+    assert missing == []
+
+
+def test_the_link_check_sees_links_and_images(tmp_path):
+    page = tmp_path / "page.md"
+    page.write_text("[a](a.md) ![b](figures/b.png) [web](https://x.org/y) [here](#top)\n```\n[c](not-a-link.md)\n```\n")
+    assert _relative_links(page) == ["a.md", "figures/b.png"]
