@@ -14,7 +14,7 @@ import torch
 from fidelity_levels import PCCModel
 from softarm_fem import default_arm
 from validation.bench.fem import bench_fem
-from validation.bench.fem_dynamic import bench_fem_dynamic
+from validation.bench.fem_in_time import bench_fem_in_time
 from validation.bench.rates import best_rate
 from validation.bench.reduced import bench_reduced
 from validation.bench.reduced_time import bench_reduced_time
@@ -40,7 +40,7 @@ def bench_pcc(quick: bool) -> dict[str, float]:
 BENCHMARKS: list[Callable[[bool], dict[str, float]]] = [
     bench_pcc,
     bench_fem,
-    bench_fem_dynamic,
+    bench_fem_in_time,
     bench_env_steps,
     bench_reduced,
     bench_reduced_time,
@@ -51,7 +51,7 @@ __all__ = [
     "BENCHMARKS",
     "bench_env_steps",
     "bench_fem",
-    "bench_fem_dynamic",
+    "bench_fem_in_time",
     "bench_pcc",
     "bench_reduced",
     "bench_reduced_time",

@@ -25,7 +25,7 @@ if TYPE_CHECKING:  # imported lazily at run time (rich and the calibration study
     from rich.console import Console
 
     from fidelity_levels.sweep import SweepProgress
-    from validation.studies.calibration.in_time import DynamicCalibrationResult as CalibrationTimeResult
+    from validation.studies.calibration.in_time import CalibrationInTimeResult
     from validation.studies.calibration.static import CalibrationResult
 
 
@@ -200,7 +200,7 @@ def add_in_time_options(p: argparse.ArgumentParser) -> None:
 def run_in_time(args: argparse.Namespace) -> int:
     """`softarm calibrate --in-time`: fit, score, print the per-payload table, write the artifact and JSON."""
     from fidelity_levels.reduced_time import ReducedTimeFitConfig
-    from validation.studies.calibration.in_time import run_dynamic_calibration, write_outputs
+    from validation.studies.calibration.in_time import calibrate_in_time, write_outputs
 
     if args.scheduler is not None:
         check_scheduler(args.scheduler)
@@ -211,7 +211,7 @@ def run_in_time(args: argparse.Namespace) -> int:
     out = console()
     spec = arm_from_args(args)
     static = args.reduced if args.reduced is not None else str(REDUCED_ARTIFACT)
-    result = run_dynamic_calibration(
+    result = calibrate_in_time(
         args.out, spec, static, cfg, scheduler=args.scheduler, workers=args.workers, log=out.print
     )
     print_in_time_report(result, out)
@@ -220,7 +220,7 @@ def run_in_time(args: argparse.Namespace) -> int:
     return 0
 
 
-def print_in_time_report(result: CalibrationTimeResult, console: Console) -> None:
+def print_in_time_report(result: CalibrationInTimeResult, console: Console) -> None:
     """Held-out tip-trajectory MAE per payload: the quasi-static reduced model vs the one in time."""
     from rich.table import Table
 

@@ -71,7 +71,7 @@ def time_evaluation_config(config: PipelineConfig) -> TimeEvaluationConfig:
 def calibrate_in_time_stage(ctx: PipelineContext, static_artifact: str) -> dict[str, Any]:
     """The reduced model in time on FE transients about the static artifact (`softarm calibrate --dynamics`, into
     out/calibrate): calibration_time.json, with its key."""
-    from validation.studies.calibration.in_time import run_dynamic_calibration, write_outputs
+    from validation.studies.calibration.in_time import calibrate_in_time, write_outputs
 
     cfg = time_fit_config(ctx.config)
     cal_dir = ctx.out / CALIBRATE_SUBDIR
@@ -82,7 +82,7 @@ def calibrate_in_time_stage(ctx: PipelineContext, static_artifact: str) -> dict[
         return hit
     n = sum(d.n * len(d.payload_levels or (None,)) for d in (cfg.train, cfg.holdout))  # each pair at every level
     ctx.log(f"[calibrate in time] {n} FE transients, {cfg.eigen_poses} eigen-analyses, dynamic reduced model ...")
-    result = run_dynamic_calibration(cal_dir, ctx.spec, static_artifact, cfg, log=ctx.detail)
+    result = calibrate_in_time(cal_dir, ctx.spec, static_artifact, cfg, log=ctx.detail)
     document = write_outputs(result, cal_dir, None)
     write_json(path, with_key(document, key))
     return with_key(document, key)

@@ -23,7 +23,7 @@ TARGET_MAE = 1e-3  # [m] held-out tip-trajectory MAE the dynamic model aims for,
 
 
 @dataclass(frozen=True)
-class DynamicCalibrationResult:
+class CalibrationInTimeResult:
     """What `softarm calibrate --in-time` reports (SI inside; `to_json` converts to mm and g)."""
 
     artifact: Path
@@ -66,7 +66,7 @@ class DynamicCalibrationResult:
         }
 
 
-def run_dynamic_calibration(
+def calibrate_in_time(
     out: str | Path,
     spec: ArmSpec,
     static_path: str | Path,
@@ -75,7 +75,7 @@ def run_dynamic_calibration(
     scheduler: str | None = None,
     workers: int | None = None,
     log: Callable[[str], None] | None = None,
-) -> DynamicCalibrationResult:
+) -> CalibrationInTimeResult:
     """Fit and score the dynamic reduced model on the static artifact `static_path`; write its artifact.
 
     Raises:
@@ -86,12 +86,12 @@ def run_dynamic_calibration(
     model, report, _ = fit_reduced_time(spec, static, config, scheduler=scheduler, workers=workers, log=log)
     wall = time.perf_counter() - t0
     artifact = Path(out) / REDUCED_TIME_SUBDIR
-    partial = DynamicCalibrationResult(artifact, Path(static_path), report, config, wall)
+    partial = CalibrationInTimeResult(artifact, Path(static_path), report, config, wall)
     model.save(artifact, static_path, {"report": partial.to_json()})
     return partial
 
 
-def write_outputs(result: DynamicCalibrationResult, out: str | Path, json_path: str | Path | None) -> dict[str, Any]:
+def write_outputs(result: CalibrationInTimeResult, out: str | Path, json_path: str | Path | None) -> dict[str, Any]:
     """calibration_time.json in `out` (and the same JSON at `json_path`)."""
     payload = result.to_json()
     write_json(Path(out) / "calibration_time.json", payload)
@@ -103,7 +103,7 @@ def write_outputs(result: DynamicCalibrationResult, out: str | Path, json_path: 
 __all__ = [
     "REDUCED_TIME_SUBDIR",
     "TARGET_MAE",
-    "DynamicCalibrationResult",
-    "run_dynamic_calibration",
+    "CalibrationInTimeResult",
+    "calibrate_in_time",
     "write_outputs",
 ]

@@ -10,7 +10,7 @@ from softarm_fem.fe_dynamics import DEFAULT_TIME_STEP
 from validation.bench.fem import trajectory_pressures
 
 
-def bench_fem_dynamic(quick: bool) -> dict[str, float]:
+def bench_fem_in_time(quick: bool) -> dict[str, float]:
     """Simulated seconds per wall second of one arm on one core (`fem_dynamic_rtf`), default arm, 300 g, every
     effect on, at the default integrator step and control period.
 
@@ -38,4 +38,4 @@ def bench_fem_dynamic(quick: bool) -> dict[str, float]:
     }
 
 
-__all__ = ["bench_fem_dynamic"]
+__all__ = ["bench_fem_in_time"]
