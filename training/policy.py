@@ -241,6 +241,7 @@ def export_onnx(actor: torch.nn.Module, path: str | Path, obs_dim: int = OBS_DIM
 def onnx_max_abs_diff(actor: torch.nn.Module, path: str | Path, obs: torch.Tensor) -> float:
     """Largest |ONNX - torch| action difference over a batch of observations (B, obs_dim), run with onnxruntime."""
     import onnxruntime as ort  # a core dependency (every training checks its export); imported here for start-up time
+
     session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
     x = obs.detach().to("cpu", torch.float32)
     onnx_out = session.run(["actions"], {"obs": x.numpy()})[0]
