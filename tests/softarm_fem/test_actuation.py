@@ -75,8 +75,13 @@ def _ode_reference(spec: ActuationSpec, p0: np.ndarray, commands, times: np.ndar
             return abs(w - p[0]) - rate * tau
 
         kink.terminal = True
+        # on the rate limit the right side is the constant +-R (|w - p| > R tau saturates the clip); integrating the
+        # clip itself across the kink would let one step straddle it, and the step's error estimate is then invalid
+        ramp = np.sign(w - y) * rate
         sol = solve_ivp(
-            lambda _t, p: np.clip((w - p) / tau, -rate, rate),
+            (lambda _t, p: np.full_like(p, ramp))
+            if until_kink
+            else (lambda _t, p: np.clip((w - p) / tau, -rate, rate)),
             (t, end),
             [y],
             method="DOP853",
@@ -86,11 +91,13 @@ def _ode_reference(spec: ActuationSpec, p0: np.ndarray, commands, times: np.ndar
             atol=1e-8,
         )
         assert sol.success
-        stop = float(sol.t[-1])
+        # stop at the located event itself (its own root solve), not at the last accepted step's end
+        hit = until_kink and sol.t_events is not None and sol.t_events[0].size > 0
+        stop = float(sol.t_events[0][0]) if hit else float(sol.t[-1])
         inside = (times > t) & (times <= stop)
         if inside.any():
             out[inside, c] = sol.sol(times[inside])[0]
-        return stop, float(sol.y[0, -1])
+        return stop, float(sol.y_events[0][0, 0]) if hit else float(sol.y[0, -1])
 
     for c in range(p0.size):
         y = float(p0.ravel()[c])
