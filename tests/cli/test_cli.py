@@ -60,7 +60,7 @@ def test_ik_on_the_fe_reaches_a_target_with_a_payload(tmp_path, capsys):
     assert main([*argv, "--json", str(out)]) == 0
     data = json.loads(out.read_text())
     assert data["level"] == "fem" and data["success"] is True and data["fe_solves"] > 1
-    assert data["fe_residual_mm"] <= 0.1  # the bar; the solve's own tolerance is 0.01 mm
+    assert data["fe_residual_mm"] <= 0.1  # softarm ik's stated FE-residual bar; the solve's own tolerance is 0.01 mm
     # an independent FE solve at the printed pressures puts the tip there with 200 g
     tip = FEModel(spec).tip_position(np.array([data["pressures_kpa"]]) * 1e3, np.array([0.2]))[0]
     assert np.linalg.norm(tip * 1e3 - [80.0, 30.0, -360.0]) <= 0.1
