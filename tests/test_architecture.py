@@ -1,7 +1,7 @@
-"""The layout the README promises: imports point one way (softarm_fem <- fidelity_levels <- training <- validation),
-no import cycle (at module level or inside functions), no file over 500 lines outside a short reviewed list, no
-private name used across modules, no `Any` where a level, an arm or a plant is meant, argparse and rich only in the
-CLI, one `__init__` policy, and no reference to a file outside the repository."""
+"""The layout the README promises: imports point one way (softarm_fem <- fidelity_levels <- controllers <- training <-
+validation), no import cycle (at module level or inside functions), no file over 500 lines outside a short reviewed
+list, no private name used across modules, no `Any` where a level, an arm or a plant is meant, argparse and rich only
+in the CLI, one `__init__` policy, and no reference to a file outside the repository."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("softarm_fem", "fidelity_levels", "training", "validation")
+PACKAGES = ("softarm_fem", "fidelity_levels", "controllers", "training", "validation")
 MAX_LINES = 500
 LONG_FILES: dict[str, str] = {}
 """Modules allowed over MAX_LINES, each with the reason it was reviewed and kept whole (none today)."""

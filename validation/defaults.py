@@ -30,6 +30,9 @@ REDUCED_ARTIFACT = CALIBRATE_DIR / REDUCED_SUBDIR
 REDUCED_TIME_ARTIFACT = CALIBRATE_DIR / REDUCED_TIME_SUBDIR
 """Default dynamic reduced-model artifact of `softarm train --level reduced_time`."""
 
+TUNING_DEFAULT = CALIBRATE_DIR / "tuning.json"
+"""Default tuning file of the model-based controllers in time (`softarm tune`, read by `softarm evaluate --time`)."""
+
 __all__ = [
     "CALIBRATE_DIR",
     "CALIBRATE_SUBDIR",
@@ -38,4 +41,5 @@ __all__ = [
     "REDUCED_SUBDIR",
     "REDUCED_TIME_ARTIFACT",
     "REDUCED_TIME_SUBDIR",
+    "TUNING_DEFAULT",
 ]

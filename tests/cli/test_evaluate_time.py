@@ -9,6 +9,7 @@ import sys
 import pytest
 
 from validation.cli import main
+from validation.studies.evaluation.in_time.controllers import TIME_CONTROLLERS
 from validation.studies.evaluation.in_time.results import ROW_KEYS
 
 TINY = [
@@ -53,13 +54,13 @@ def one_line_error(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
     [
         (
             ["--controllers", "pid,rl"],
-            "--controllers: unknown controller 'pid'; valid controllers: ik_open_loop, jacobian_closed_loop, rrl, rl",
+            f"--controllers: unknown controller 'pid'; valid controllers: {', '.join(TIME_CONTROLLERS)}",
         ),
         (
             ["--controllers", "rl,ik_open_loop,rl"],
-            "--controllers: controller 'rl' named more than once; valid controllers: ik_open_loop, jacobian_closed",
+            "--controllers: controller 'rl' named more than once; valid controllers: ik_open_loop, ff_pcc",
         ),
-        (["--controllers", ","], "--controllers: ',' is empty; valid controllers: ik_open_loop, jacobian_closed_loop"),
+        (["--controllers", ","], "--controllers: ',' is empty; valid controllers: ik_open_loop, ff_pcc, ff_reduced"),
         (["--controllers", "rrl"], "controller 'rrl' needs its policy: pass --policy DIR of an RRL policy"),
         (["--time-budget", "-1"], "argument --time-budget: -1 s must be a finite number > 0 s"),
         (["--time-budget", "nan"], "argument --time-budget: nan s must be a finite number > 0 s"),
@@ -74,7 +75,8 @@ def one_line_error(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
         (["--budget-payload", "9000"], "payload 9000 g is outside [0, 5000] g"),
         (["--trajectories", "circle", "--budget-trajectories", "viviani"], "--budget-trajectories: unknown 'viviani'"),
         (["--payloads", "-100"], "payload -100 g is outside [0, 5000] g"),
-        (["--reduced", "x.pt"], "--reduced has no use with --time"),
+        (["--reduced", "x.pt"], "x.pt does not exist"),
+        (["--tuning", "nowhere.json"], "nowhere.json does not exist"),
         (["--workers", "0"], "argument --workers: 0 must be an integer >= 1"),
     ],
 )

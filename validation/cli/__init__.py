@@ -17,7 +17,7 @@ from validation.cli._common import SoftarmParser, positive_int
 
 COMMAND_MODULES = [
     "info", "ik", "workspace", "verify", "validate", "calibrate", "measure", "identify", "train", "evaluate",
-    "pipeline", "results", "bench",
+    "tune", "pipeline", "results", "bench",
 ]  # fmt: skip
 """Subcommand modules of `validation.cli`, in the order `softarm --help` lists them. A module defines
 `register(subparsers)` and may define `interrupted(args) -> str`: where an interrupted run stopped and how to go on."""

@@ -29,6 +29,7 @@ from validation.cli._common import (
     table,
     tasks_from_args,
 )
+from validation.defaults import REDUCED_ARTIFACT, REDUCED_TIME_ARTIFACT, TUNING_DEFAULT
 from validation.studies.evaluation.in_time.episodes import TIME_PLANTS, TIME_TASKS
 from validation.studies.evaluation.in_time.run import DEFAULT_SPEED, MAX_CONTROL_HZ, TimeEvaluationConfig
 from validation.studies.evaluation.policies import load_policies
@@ -42,7 +43,9 @@ from validation.studies.evaluation.static.run import (
 )
 
 if TYPE_CHECKING:
+    from softarm_fem import ArmSpec
     from training.policy import TrainedPolicy
+    from validation.studies.evaluation.in_time.models import ControllerModels
     from validation.studies.evaluation.in_time.results import TimeReport
 
 PAPER_COLUMNS = (RL, RRL, IK_OPEN_LOOP)
@@ -245,6 +248,21 @@ def add_time_options(p: argparse.ArgumentParser) -> None:
         "the first)",
     )
     g.add_argument("--no-effects-budget", action="store_true", help="skip the runs with one effect off")
+    g.add_argument(
+        "--reduced-time",
+        metavar="DIR",
+        default=None,
+        help=f"dynamic reduced-model artifact that the MPC plans on (default {REDUCED_TIME_ARTIFACT} if it exists; "
+        "softarm calibrate --in-time); --reduced (default "
+        f"{REDUCED_ARTIFACT} if it exists) is the static one the feedforwards invert",
+    )
+    g.add_argument(
+        "--tuning",
+        metavar="FILE",
+        default=None,
+        help=f"gains, leads and horizons of the model-based controllers (default {TUNING_DEFAULT} if it exists; "
+        "softarm tune)",
+    )
     add_executor_options(g)
 
 
@@ -255,8 +273,6 @@ def time_config_from_args(args: argparse.Namespace, policy_periods: Iterable[flo
     from validation.studies.evaluation.in_time.controllers import TIME_CONTROLLERS
     from validation.units import GRAM
 
-    if args.reduced:
-        raise SoftarmInputError("--reduced has no use with --time: the evaluation in time runs on the FE arm only")
     trajectories, payloads = tasks_from_args(args)
     d = TimeEvaluationConfig()
     kw: dict = {"trajectories": trajectories, "payloads": payloads}
@@ -331,7 +347,7 @@ def run_time(args: argparse.Namespace) -> int:
     spec = arm_from_args(args)
     policies = load_policies(args.policy, spec)
     periods = {t for pol in policies.values() if (t := pol.config.env.control_period) is not None}
-    config = time_config_from_args(args, periods)
+    config = dataclasses.replace(time_config_from_args(args, periods), models=models_from_args(args, spec))
     out = console()
     if args.control_hz is None and periods:  # a policy trained in time runs at its own rate only
         out.print(
@@ -376,6 +392,27 @@ def run_time(args: argparse.Namespace) -> int:
             },
         )
     return 1 if report.failures else 0
+
+
+def models_from_args(args: argparse.Namespace, spec: ArmSpec) -> ControllerModels:
+    """The models of the model-based controllers: each flag given, else its default folder where it exists (a
+    controller whose model is missing is left out of the default set, and refused by name)."""
+    from controllers.tuning import Tuning
+    from validation.studies.evaluation.in_time.models import ControllerModels
+
+    def pick(given: str | None, default: Path) -> str | None:
+        if given is not None:
+            if not Path(given).exists():
+                raise SoftarmInputError(f"{given} does not exist")
+            return given
+        return str(default) if default.exists() else None
+
+    tuning = pick(args.tuning, TUNING_DEFAULT)
+    return ControllerModels(
+        reduced=pick(args.reduced, REDUCED_ARTIFACT),
+        reduced_time=pick(args.reduced_time, REDUCED_TIME_ARTIFACT),
+        tuning=None if tuning is None else Tuning.load(tuning, spec),
+    )
 
 
 def print_time_tables(report: TimeReport, out: Console) -> None:

@@ -26,10 +26,18 @@ class ControllerInfo:
     name: str  # the name on the command line, in JSON rows and in reports
     learned: bool  # True: a policy trained with rsl-rl (needs a policy directory); False: model-based
     summary: str  # one line for tables, legends and `--help`
+    needs: tuple[str, ...] = ()  # the models it is built from: "reduced", "reduced_time", "tuning"
+    start: str = "pcc"  # where its episodes start at rest: "pcc" (PCC IK of the first target), "reduced" (the
+    # reduced model's IK at the stated payload: its own first command), "random" (the MDP's seeded random guess)
 
 
 IK_OPEN_LOOP = "ik_open_loop"
+FF_PCC = "ff_pcc"
+FF_REDUCED = "ff_reduced"
+FF_INTEGRAL = "ff_integral"
+MPC = "mpc"
 JACOBIAN_CLOSED_LOOP = "jacobian_closed_loop"
+JACOBIAN_LOW_GAIN = "jacobian_low_gain"
 RRL = "rrl"
 RL = "rl"
 
@@ -37,9 +45,36 @@ CONTROLLERS: dict[str, ControllerInfo] = {
     c.name: c
     for c in (
         ControllerInfo(IK_OPEN_LOOP, False, "PCC inverse kinematics of the current target, open loop"),
+        ControllerInfo(
+            FF_PCC, False, "PCC inverse kinematics of the target the arm's lag ahead (preview), open loop", ("tuning",)
+        ),
+        ControllerInfo(
+            FF_REDUCED,
+            False,
+            "reduced-model inverse at the stated payload of the target the lag ahead, open loop",
+            ("reduced", "tuning"),
+            "reduced",
+        ),
+        ControllerInfo(
+            FF_INTEGRAL,
+            False,
+            "ff_reduced + integral feedback through the reduced Jacobian, mode-filtered, tuned",
+            ("reduced", "tuning"),
+            "reduced",
+        ),
+        ControllerInfo(
+            MPC,
+            False,
+            "model-predictive control on the dynamic reduced model (OSQP, Kalman filter)",
+            ("reduced", "reduced_time", "tuning"),
+            "reduced",
+        ),
         ControllerInfo(JACOBIAN_CLOSED_LOOP, False, "damped-least-squares steps on the measured error (PCC Jacobian)"),
+        ControllerInfo(
+            JACOBIAN_LOW_GAIN, False, "jacobian_closed_loop at the gain tuned on the dynamic reduced model", ("tuning",)
+        ),
         ControllerInfo(RRL, True, "residual RL: a PPO policy on top of the PCC IK prior"),
-        ControllerInfo(RL, True, "RL from scratch: a PPO policy from a seeded random guess"),
+        ControllerInfo(RL, True, "RL from scratch: a PPO policy from a seeded random guess", start="random"),
     )
 }
 """Every controller, by name, in the order of the evaluations' tables."""
@@ -89,8 +124,13 @@ def controller_help(names: Iterable[str]) -> str:
 __all__ = [
     "CONTROLLERS",
     "CONTROLLER_NAMES",
+    "FF_INTEGRAL",
+    "FF_PCC",
+    "FF_REDUCED",
     "IK_OPEN_LOOP",
     "JACOBIAN_CLOSED_LOOP",
+    "JACOBIAN_LOW_GAIN",
+    "MPC",
     "LEARNED",
     "MODEL_BASED",
     "RL",

@@ -57,7 +57,7 @@ def test_check_controllers_keeps_the_order_given():
     ("names", "message"),
     [
         (["pid"], f"unknown controller 'pid'; valid controllers: {ALL}"),
-        (["rrl", "mpc", "pid"], f"unknown controllers 'mpc', 'pid'; valid controllers: {ALL}"),
+        (["rrl", "lqr", "pid"], f"unknown controllers 'lqr', 'pid'; valid controllers: {ALL}"),
         (["rl", "ik_open_loop", "rl"], f"controller 'rl' named more than once; valid controllers: {ALL}"),
         (["RRL"], f"unknown controller 'RRL'; valid controllers: {ALL}"),  # names are case-sensitive
     ],

@@ -23,24 +23,37 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
 
+from controllers import Controller, ControllerStart, Observation
 from fidelity_levels import PCCModel
 from fidelity_levels.ik import level_tip_jacobian
 from softarm_fem import ArmSpec
 from softarm_fem.errors import SoftarmInputError
 from training.config import EnvConfig
 from training.mdp import ReachMDP, TimeObservation
+from validation.studies.evaluation.in_time.model_based import (
+    build_ff_integral,
+    build_ff_pcc,
+    build_ff_reduced,
+    build_mpc,
+)
+from validation.studies.evaluation.in_time.models import ControllerModels, pcc_model
 from validation.studies.evaluation.registry import (
     CONTROLLER_NAMES,
+    FF_INTEGRAL,
+    FF_PCC,
+    FF_REDUCED,
     IK_OPEN_LOOP,
     JACOBIAN_CLOSED_LOOP,
+    JACOBIAN_LOW_GAIN,
     MODEL_BASED,
+    MPC,
     RL,
     RRL,
     check_controllers,
@@ -49,9 +62,6 @@ from validation.studies.evaluation.static.controllers import DEFAULT_DAMPING, dl
 
 if TYPE_CHECKING:
     from training.policy import TrainedPolicy
-
-TimeController = Callable[[np.ndarray, np.ndarray, float, np.ndarray, np.ndarray], np.ndarray]
-"""``controller(measured (3,) [m], target (3,) [m], payload [kg], commanded (6,) [Pa], ik (6,) [Pa]) -> (6,) [Pa]``."""
 
 
 @dataclass(frozen=True)
@@ -64,13 +74,13 @@ class ControllerInputs:
     policy_dir: str | None  # the policy directory of a learned controller, else None
     damping: float  # [m] lambda of the Jacobian loop's damped least squares
     control_period: float  # [s] the loop's control period
+    models: ControllerModels = field(default_factory=lambda: ControllerModels())  # calibrated models and tuning
 
 
-TimeControllerBuilder = Callable[[ControllerInputs], tuple[TimeController, torch.dtype]]
+TimeControllerBuilder = Callable[[ControllerInputs], tuple[Controller, torch.dtype]]
 """``builder(inputs) -> (a new controller, the dtype it holds its commanded pressures in)``."""
 
 _POLICIES: dict[tuple[str, str], TrainedPolicy] = {}  # (resolved directory, arm hash) -> policy, per worker process
-_PCC: dict[str, PCCModel] = {}  # arm hash -> PCC model, per worker process
 
 
 def _stepped_plant(pressures: torch.Tensor, payload: torch.Tensor) -> torch.Tensor:
@@ -106,12 +116,6 @@ def baseline_mdp(spec: ArmSpec, env: EnvConfig) -> ReachMDP:
     return ReachMDP(spec, dataclasses.replace(env, prior="none"), _stepped_plant, dtype=torch.float64)
 
 
-def _pcc(spec: ArmSpec) -> PCCModel:
-    if spec.spec_hash not in _PCC:
-        _PCC[spec.spec_hash] = PCCModel(spec)
-    return _PCC[spec.spec_hash]
-
-
 def time_controller(
     name: str,
     spec: ArmSpec,
@@ -119,9 +123,9 @@ def time_controller(
     policy_dir: str | None = None,
     damping: float = DEFAULT_DAMPING,
     control_period: float | None = None,
-) -> tuple[TimeController, torch.dtype]:
-    """A new controller `name` (one per episode: a policy with the extended observation remembers its last action
-    and reading) and the dtype it holds its commanded pressures in, from its builder in `BUILDERS`.
+    models: ControllerModels | None = None,
+) -> tuple[Controller, torch.dtype]:
+    """A new controller `name` and the dtype it holds its commanded pressures in, from its builder in `BUILDERS`.
 
     Args:
         name: one of `TIME_CONTROLLERS`.
@@ -130,86 +134,139 @@ def time_controller(
         policy_dir: the policy directory (learned controllers only).
         damping: lambda [m] of the Jacobian loop's damped least squares.
         control_period: the loop's control period [s]; default the arm's.
+        models: the calibrated models and the tuning the model-based controllers are built from.
 
     Raises:
-        SoftarmInputError: an unknown controller, a learned controller without a directory, or a policy trained for
-            another control period or observation (`TrainedPolicy.check_loop`).
+        SoftarmInputError: an unknown controller, a learned controller without a directory, a policy trained for
+            another control period or observation (`TrainedPolicy.check_loop`), or a model-based controller
+            without the models it needs.
     """
     check_controllers((name,), TIME_CONTROLLERS)
     period = float(spec.control.period) if control_period is None else float(control_period)
-    return BUILDERS[name](ControllerInputs(name, spec, env, policy_dir, damping, period))
+    inputs = ControllerInputs(name, spec, env, policy_dir, damping, period, models or ControllerModels())
+    return BUILDERS[name](inputs)
 
 
-def _build_ik_open_loop(inputs: ControllerInputs) -> tuple[TimeController, torch.dtype]:
-    return _ik_open_loop, torch.float64
+class IKOpenLoop:
+    """The PCC IK pressures of the current target (the paper's prior), open loop (`Controller`)."""
+
+    preview = 0
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+
+    def reset(self, start: ControllerStart) -> None:
+        pass
+
+    def decide(self, observation: Observation) -> np.ndarray:
+        return np.array(observation.prior, dtype=float)
 
 
-def _build_jacobian_loop(inputs: ControllerInputs) -> tuple[TimeController, torch.dtype]:
+class JacobianLoop:
+    """Damped-least-squares steps on the measured error through the PCC Jacobian (`Controller`).
+
+    a = gain J^T (J J^T + lambda^2 I)^-1 (target - measured), J the PCC Jacobian per unit action, through the MDP's
+    action law (each chamber moves at most one action scale per period, clipped to the pressure bounds). gain = 1 is
+    the static study's loop (it corrects the whole error every period); a lower gain is the loop tuned for the arm
+    in time (`softarm tune`).
+    """
+
+    preview = 0
+
+    def __init__(self, name: str, model: PCCModel, mdp: ReachMDP, damping: float, gain: float = 1.0) -> None:
+        self.name = name
+        self.model = model
+        self.mdp = mdp
+        self.damping = damping
+        self.gain = gain
+
+    def reset(self, start: ControllerStart) -> None:
+        pass
+
+    @torch.inference_mode()
+    def decide(self, observation: Observation) -> np.ndarray:
+        mdp = self.mdp
+        payload = 0.0 if observation.payload is None else observation.payload
+        p = torch.as_tensor(observation.commanded, dtype=mdp.dtype).reshape(1, 6)
+        m = torch.full((1,), payload, dtype=mdp.dtype)
+        _, jac = level_tip_jacobian(self.model, p, m)
+        e = torch.as_tensor(observation.target - observation.measured, dtype=mdp.dtype).reshape(1, 3)
+        a = dls_actions(jac.to(mdp.dtype) * mdp.cfg.action_scale, e, self.damping)  # the static study's step law
+        if self.gain != 1.0:
+            a = a * self.gain
+        new, *_ = mdp.apply_action(p, a)
+        return new[0].double().numpy()
+
+
+class PolicyController:
+    """A trained policy's decisions (`Controller`); for the extended observation it keeps the last applied action
+    and reading, and the time in the episode saturates at the training episode's end (an evaluation may run
+    longer)."""
+
+    preview = 0
+
+    def __init__(self, name: str, policy: TrainedPolicy, mdp: ReachMDP) -> None:
+        self.name = name
+        self.policy = policy
+        self.mdp = mdp
+        self._timing: TimeObservation | None = None
+        self._last: torch.Tensor | None = None
+        self._steps = 0
+
+    def reset(self, start: ControllerStart) -> None:
+        self._timing, self._last, self._steps = None, None, 0
+
+    @torch.inference_mode()
+    def decide(self, observation: Observation) -> np.ndarray:
+        mdp = self.mdp
+        payload = 0.0 if observation.payload is None else observation.payload
+        p = torch.as_tensor(observation.commanded, dtype=mdp.dtype).reshape(1, 6)
+        tip = torch.as_tensor(observation.measured, dtype=mdp.dtype).reshape(1, 3)
+        tgt = torch.as_tensor(observation.target, dtype=mdp.dtype).reshape(1, 3)
+        m = torch.full((1,), payload, dtype=mdp.dtype)
+        if self._timing is None or self._last is None:
+            timing = TimeObservation.start(tip)
+        else:
+            timing = TimeObservation.after(
+                self._timing.previous_action, tip, self._last, self._steps, mdp.cfg.episode_length
+            )
+        new, applied, *_ = mdp.apply_action(p, self.policy(mdp.observe(tip, tgt, m, p, timing)))
+        self._timing = TimeObservation(applied, timing.displacement, timing.elapsed)
+        self._last, self._steps = tip, self._steps + 1
+        return new[0].double().numpy()
+
+
+def _build_ik_open_loop(inputs: ControllerInputs) -> tuple[Controller, torch.dtype]:
+    return IKOpenLoop(inputs.name), torch.float64
+
+
+def _build_jacobian_loop(inputs: ControllerInputs) -> tuple[Controller, torch.dtype]:
     mdp = baseline_mdp(inputs.spec, inputs.env)
-    return _jacobian_loop(_pcc(inputs.spec), mdp, inputs.damping), torch.float64
+    return JacobianLoop(inputs.name, pcc_model(inputs.spec), mdp, inputs.damping), torch.float64
 
 
-def _build_policy(inputs: ControllerInputs) -> tuple[TimeController, torch.dtype]:
+def _build_policy(inputs: ControllerInputs) -> tuple[Controller, torch.dtype]:
     if inputs.policy_dir is None:
         raise SoftarmInputError(f"controller '{inputs.name}' needs a policy directory (softarm train)")
     policy = cached_policy(inputs.policy_dir, inputs.spec)
     mdp = policy_mdp(policy, inputs.spec, inputs.control_period)
-    return _policy_controller(policy, mdp), mdp.dtype
+    return PolicyController(inputs.name, policy, mdp), mdp.dtype
 
 
-def _ik_open_loop(
-    measured: np.ndarray, target: np.ndarray, payload: float, commanded: np.ndarray, ik: np.ndarray
-) -> np.ndarray:
-    return np.array(ik, dtype=float)
-
-
-def _jacobian_loop(model: PCCModel, mdp: ReachMDP, damping: float) -> TimeController:
-    @torch.inference_mode()
-    def decide(
-        measured: np.ndarray, target: np.ndarray, payload: float, commanded: np.ndarray, ik: np.ndarray
-    ) -> np.ndarray:
-        p = torch.as_tensor(commanded, dtype=mdp.dtype).reshape(1, 6)
-        m = torch.full((1,), payload, dtype=mdp.dtype)
-        _, jac = level_tip_jacobian(model, p, m)
-        e = torch.as_tensor(target - measured, dtype=mdp.dtype).reshape(1, 3)
-        a = dls_actions(jac.to(mdp.dtype) * mdp.cfg.action_scale, e, damping)  # the static study's step law
-        new, *_ = mdp.apply_action(p, a)
-        return new[0].double().numpy()
-
-    return decide
-
-
-def _policy_controller(policy: TrainedPolicy, mdp: ReachMDP) -> TimeController:
-    """The policy's decisions; for the extended observation it keeps the last applied action and reading, and the
-    time in the episode saturates at the training episode's end (an evaluation may run longer)."""
-    timing: TimeObservation | None = None
-    last: torch.Tensor | None = None
-    steps = 0
-
-    @torch.inference_mode()
-    def decide(
-        measured: np.ndarray, target: np.ndarray, payload: float, commanded: np.ndarray, ik: np.ndarray
-    ) -> np.ndarray:
-        nonlocal timing, last, steps
-        p = torch.as_tensor(commanded, dtype=mdp.dtype).reshape(1, 6)
-        tip = torch.as_tensor(measured, dtype=mdp.dtype).reshape(1, 3)
-        tgt = torch.as_tensor(target, dtype=mdp.dtype).reshape(1, 3)
-        m = torch.full((1,), payload, dtype=mdp.dtype)
-        if timing is None or last is None:
-            timing = TimeObservation.start(tip)
-        else:
-            timing = TimeObservation.after(timing.previous_action, tip, last, steps, mdp.cfg.episode_length)
-        new, applied, *_ = mdp.apply_action(p, policy(mdp.observe(tip, tgt, m, p, timing)))
-        timing = TimeObservation(applied, timing.displacement, timing.elapsed)
-        last, steps = tip, steps + 1
-        return new[0].double().numpy()
-
-    return decide
+def _build_jacobian_low_gain(inputs: ControllerInputs) -> tuple[Controller, torch.dtype]:
+    gain = inputs.models.tuned(inputs.name).at(1.0 / inputs.control_period).jacobian_gain
+    mdp = baseline_mdp(inputs.spec, inputs.env)
+    return JacobianLoop(inputs.name, pcc_model(inputs.spec), mdp, inputs.damping, gain), torch.float64
 
 
 BUILDERS: dict[str, TimeControllerBuilder] = {
     IK_OPEN_LOOP: _build_ik_open_loop,
+    FF_PCC: build_ff_pcc,
+    FF_REDUCED: build_ff_reduced,
+    FF_INTEGRAL: build_ff_integral,
+    MPC: build_mpc,
     JACOBIAN_CLOSED_LOOP: _build_jacobian_loop,
+    JACOBIAN_LOW_GAIN: _build_jacobian_low_gain,
     RRL: _build_policy,
     RL: _build_policy,
 }
@@ -226,10 +283,13 @@ __all__ = [
     "BUILDERS",
     "TIME_CONTROLLERS",
     "ControllerInputs",
-    "TimeController",
+    "IKOpenLoop",
+    "JacobianLoop",
+    "PolicyController",
     "TimeControllerBuilder",
     "baseline_mdp",
     "cached_policy",
+    "pcc_model",
     "policy_mdp",
     "time_controller",
 ]

@@ -19,12 +19,14 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
+from controllers import ControllerStart, Observation, preview_window
 from fidelity_levels.time_fe import Effects, TimeFEPlant
 from softarm_fem import ArmSpec
 from softarm_fem.fe_dynamics import DEFAULT_TIME_STEP
 from softarm_fem.fe_settings import FESettings
 from training.config import EnvConfig
 from validation.studies.evaluation.in_time.controllers import time_controller
+from validation.studies.evaluation.in_time.models import ControllerModels
 
 TIME_TASKS = ("points", "moving")
 """`points`: each trajectory point a fixed target for a time budget; `moving`: the whole curve traversed in time."""
@@ -58,6 +60,9 @@ class Episode:
         env: the MDP settings of the action law.
         fe_settings: FE settings of the plant.
         step_size: largest integrator step of the plant [s].
+        lookahead: the reference after the episode's end, at t_{N+1}, t_{N+2}, .. (a closed curve goes on round;
+            empty: the last target holds), for the preview of the last decisions. Shape: (P, 3) [m].
+        models: the calibrated models and the tuning of the model-based controllers.
     """
 
     task: str
@@ -76,6 +81,8 @@ class Episode:
     env: EnvConfig = field(default_factory=EnvConfig)
     fe_settings: FESettings = field(default_factory=FESettings)
     step_size: float = DEFAULT_TIME_STEP
+    lookahead: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    models: ControllerModels = field(default_factory=ControllerModels)
 
     @property
     def steps(self) -> int:
@@ -117,6 +124,7 @@ class EpisodeResult:
             from the failed step on: a solver that did not converge returns no tip).
         wall_s: wall time of the episode [s].
         cpu_s: CPU time of the episode's process over it [s] (the wall time less any wait for a busy core).
+        stats: what the controller counted (its `stats()`, where it has one: the MPC's decisions and fallbacks).
     """
 
     times: np.ndarray
@@ -127,6 +135,7 @@ class EpisodeResult:
     failure: str | None
     wall_s: float
     cpu_s: float
+    stats: dict[str, float] = field(default_factory=dict)
 
 
 def run_episode(spec: ArmSpec, episode: Episode) -> EpisodeResult:
@@ -145,7 +154,10 @@ def run_episode(spec: ArmSpec, episode: Episode) -> EpisodeResult:
     # gives the tips that `step_size` substeps would (each the same solve), for a third of the cost (measured)
     step_size = period if ep.effects == Effects.none() else ep.step_size
     plant = TimeFEPlant(spec, ep.fe_settings, ep.effects, step_size, period)
-    controller, dtype = time_controller(ep.controller, spec, ep.env, ep.policy_dir, control_period=period)
+    controller, dtype = time_controller(
+        ep.controller, spec, ep.env, ep.policy_dir, control_period=period, models=ep.models
+    )
+    reference = np.concatenate([ep.targets, ep.lookahead]) if len(ep.lookahead) else ep.targets
     times = np.arange(n + 1) / ep.control_hz
     tips = np.full((n + 1, 3), np.nan)
     measured = np.full((n + 1, 3), np.nan)
@@ -157,15 +169,27 @@ def run_episode(spec: ArmSpec, episode: Episode) -> EpisodeResult:
         measured[0] = plant.reset(command, ep.payload, seed=ep.seed)
         tips[0] = plant.last.tip
         commands[0] = command
+        controller.reset(ControllerStart(period, n, commands[0].copy(), ep.payload))
         for k in range(n):
-            command = controller(measured[k], ep.targets[k], ep.payload, command, ep.ik[k])
+            obs = Observation(
+                step=k,
+                time=float(times[k]),
+                measured=measured[k].copy(),
+                preview=preview_window(reference, k, controller.preview),
+                payload=ep.payload,
+                commands=commands[: k + 1].copy(),
+                prior=ep.ik[k].copy(),
+            )
+            command = np.asarray(controller.decide(obs), dtype=float)
             step = plant.step(command)
             commands[k + 1], tips[k + 1], measured[k + 1] = command, step.tip, step.measured
     except SolverNotConvergedError as exc:
         failure = f"{ep.controller} on {ep.plant} ({ep.effects.label}), {ep.task} {ep.trajectory} #{ep.point}: {exc}"
     errors = np.linalg.norm(tips - ep.targets, axis=1)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-    return EpisodeResult(times, errors, tips, measured, commands, failure, wall, cpu)
+    counted = getattr(controller, "stats", None)
+    stats = {k: float(v) for k, v in counted().items()} if callable(counted) else {}
+    return EpisodeResult(times, errors, tips, measured, commands, failure, wall, cpu, stats)
 
 
 __all__ = ["TIME_PLANTS", "TIME_TASKS", "Episode", "EpisodeResult", "plant_effects", "run_episode"]

@@ -84,6 +84,9 @@ class TimeReport:
     )
     """(trajectory, payload [g], controller, plant, rate [Hz], effects) -> (times (K,) [s], targets (K, 3) [m],
     true tips (K, 3) [m]) of the moving task, for the figures (not in the JSON)."""
+    controller_stats: dict[str, dict[str, float]] = field(default_factory=dict)
+    """controller -> what its episodes counted, summed (MPC: "decisions", "fallbacks" to the feedforward after a QP
+    that was not solved) and "decide_ms_max", the slowest decision [ms]."""
 
     def to_dict(self) -> dict[str, Any]:
         """The rows, budget and curves as JSON values (NaN, from a failed episode, as null)."""
@@ -96,6 +99,7 @@ class TimeReport:
             "simulated_s": self.simulated_s,
             "episode_wall_s": dict(self.episode_wall_s),
             "episode_cpu_s": dict(self.episode_cpu_s),
+            "controller_stats": {c: dict(v) for c, v in self.controller_stats.items()},
         }
 
     @staticmethod
@@ -119,6 +123,7 @@ class TimeReport:
             simulated_s=float(data["simulated_s"]),
             episode_wall_s=dict(data["episode_wall_s"]),
             episode_cpu_s=dict(data["episode_cpu_s"]),
+            controller_stats={c: dict(v) for c, v in data.get("controller_stats", {}).items()},
         )
 
     def row(self, task: str, trajectory: str, payload_g: float, controller: str, plant: str, **kw: Any) -> TimeRow:
@@ -173,9 +178,16 @@ def summarise(spec: ArmSpec, episodes: list[Episode], results: list[EpisodeResul
         rows.append(TimeRow(task, traj, g, c, plant, hz, mae_mm, final_mm, label))
     wall: dict[str, float] = defaultdict(float)
     cpu: dict[str, float] = defaultdict(float)
+    stats: dict[str, dict[str, float]] = defaultdict(dict)
     for ep, res in zip(episodes, results, strict=True):
         wall[ep.controller] += res.wall_s
         cpu[ep.controller] += res.cpu_s
+        mine = stats[ep.controller]
+        for k in ("decisions", "fallbacks"):
+            if k in res.stats:
+                mine[k] = mine.get(k, 0.0) + float(res.stats[k])
+        if "decide_ms_max" in res.stats:
+            mine["decide_ms_max"] = max(mine.get("decide_ms_max", 0.0), float(res.stats["decide_ms_max"]))
     return TimeReport(
         spec_hash=spec.spec_hash,
         rows=rows,
@@ -186,6 +198,7 @@ def summarise(spec: ArmSpec, episodes: list[Episode], results: list[EpisodeResul
         episode_wall_s=dict(wall),
         episode_cpu_s=dict(cpu),
         tracks=tracks,
+        controller_stats={c: v for c, v in stats.items() if v},
     )
 
 

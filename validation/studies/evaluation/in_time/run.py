@@ -36,6 +36,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import torch
 
+from controllers.inverse import LevelInverse
 from fidelity_levels import PCCModel
 from fidelity_levels.sweep import make_executor
 from fidelity_levels.time_fe import EFFECT_NAMES, Effects
@@ -53,8 +54,9 @@ from validation.studies.evaluation.in_time.episodes import (
     plant_effects,
     run_episode,
 )
+from validation.studies.evaluation.in_time.models import ControllerModels, reduced_model
 from validation.studies.evaluation.in_time.results import TimeReport, summarise
-from validation.studies.evaluation.registry import CONTROLLERS, RL, check_controllers
+from validation.studies.evaluation.registry import CONTROLLERS, check_controllers
 from validation.studies.evaluation.static.run import shared_env
 from validation.trajectories import ResolvedTrajectory, closed_polyline_length, resolve_trajectories, trajectory
 from validation.units import to_g
@@ -65,6 +67,7 @@ if TYPE_CHECKING:
 MAX_CONTROL_HZ = 100.0  # [Hz] above it the control period is shorter than the plant's integrator step
 LAP_TIMES: tuple[tuple[str, float], ...] = (("circle", 10.0), ("viviani", 20.0))
 """[s] time of one traversal of each closed curve in the moving task (both are 630 mm long: 63 and 32 mm/s)."""
+LOOKAHEAD = 100  # [-] control instants of a moving target's reference given past the episode's end (the preview)
 FINE_POINTS = 1000  # [-] points of the polyline a moving target runs along (chord error 0.5 um on the circle)
 DEFAULT_SPEED = closed_polyline_length(trajectory("circle", FINE_POINTS)) / dict(LAP_TIMES)["circle"]
 """[m/s] speed of the moving target of a target file without a lap time: the circle's (628 mm in 10 s, 62.8 mm/s)."""
@@ -91,6 +94,7 @@ class TimeEvaluationConfig:
     sensor_seed: int | None = None  # [-] noise seed of the points' sensor (+ point index); None: the arm's seed
     fe_settings: FESettings = field(default_factory=FESettings)
     step_size: float = DEFAULT_TIME_STEP  # [s] largest integrator step of the time plant
+    models: ControllerModels = field(default_factory=ControllerModels)  # what the model-based controllers plan with
 
     def __post_init__(self) -> None:
         check_controllers(self.controllers or (), TIME_CONTROLLERS)
@@ -191,11 +195,60 @@ def _ik(pcc: PCCModel, targets: np.ndarray, what: str) -> np.ndarray:
 def controllers_to_run(config: TimeEvaluationConfig, policies: Mapping[str, TrainedPolicy]) -> tuple[str, ...]:
     """The controllers of `config` (default: the baselines and every policy), each learned one's policy given, in
     the order of `TIME_CONTROLLERS`."""
-    names = config.controllers if config.controllers is not None else (*BASELINES, *policies)
+    if config.controllers is not None:
+        names = config.controllers
+    else:  # the baselines whose models were given, and every policy
+        given = {k for k in ("reduced", "reduced_time", "tuning") if getattr(config.models, k) is not None}
+        names = (*(b for b in BASELINES if set(CONTROLLERS[b].needs) <= given), *policies)
     for n in names:
         if CONTROLLERS[n].learned and n not in policies:
             raise SoftarmInputError(f"controller '{n}' needs its policy: pass --policy DIR of an {n.upper()} policy")
     return tuple(n for n in TIME_CONTROLLERS if n in names)
+
+
+class _StartPressures:
+    """Where each controller's episodes start at rest (`ControllerInfo.start`): the PCC IK of the first target, the
+    reduced model's IK at the stated payload (a model-based controller's own first command), or the static study's
+    seeded random guess (RL: one draw per trajectory's points, a moving target from the PCC IK as today)."""
+
+    def __init__(
+        self,
+        spec: ArmSpec,
+        config: TimeEvaluationConfig,
+        controllers: tuple[str, ...],
+        policies: Mapping[str, TrainedPolicy],
+    ) -> None:
+        self.spec, self.config, self.policies = spec, config, policies
+        self._reduced: LevelInverse | None = None
+        if any(CONTROLLERS[c].start == "reduced" for c in controllers):
+            owner = next(c for c in controllers if CONTROLLERS[c].start == "reduced")
+            self._reduced = LevelInverse(reduced_model(config.models.need("reduced", owner), spec))
+        self._cache: dict[tuple[str, str, float], np.ndarray] = {}
+
+    def _reduced_ik(self, targets: np.ndarray, payload: float) -> np.ndarray:
+        assert self._reduced is not None  # built when a controller starts there
+        return self._reduced.solve(targets, payload)
+
+    def points(self, c: str, traj: str, targets: np.ndarray, ik: np.ndarray, payload: float) -> np.ndarray:
+        """Start pressures (P, 6) [Pa] of controller `c` at each of a trajectory's points."""
+        how = CONTROLLERS[c].start
+        if how == "pcc":
+            return ik
+        key = (how, traj, payload if how == "reduced" else 0.0)
+        if key not in self._cache:
+            if how == "reduced":
+                self._cache[key] = self._reduced_ik(targets, payload)
+            else:  # the static study's RL starts: one seeded draw for the trajectory's points
+                gen = torch.Generator().manual_seed(self.config.seed)
+                rl_env = self.policies[c].config.env
+                mdp = policy_mdp(self.policies[c], self.spec, rl_env.control_period or self.spec.control.period)
+                tt = torch.tensor(targets)  # a copy: the record is shared
+                self._cache[key] = mdp.start_pressures(tt, torch.zeros(len(tt), dtype=tt.dtype), gen).double().numpy()
+        return self._cache[key]
+
+    def moving(self, c: str, first: np.ndarray, ik: np.ndarray, payload: float) -> np.ndarray:
+        """Start pressures (6,) [Pa] of controller `c` for a moving target starting at `first` (3,) [m]."""
+        return self._reduced_ik(first[None], payload)[0] if CONTROLLERS[c].start == "reduced" else ik
 
 
 def plan_episodes(spec: ArmSpec, policies: Mapping[str, TrainedPolicy], config: TimeEvaluationConfig) -> list[Episode]:
@@ -215,7 +268,12 @@ def plan_episodes(spec: ArmSpec, policies: Mapping[str, TrainedPolicy], config: 
                 policy.check_loop(1.0 / hz)
     pcc = PCCModel(spec)
     sensor_seed = spec.sensing.seed if config.sensor_seed is None else int(config.sensor_seed)
-    common: dict[str, Any] = {"env": env, "fe_settings": config.fe_settings, "step_size": config.step_size}
+    common: dict[str, Any] = {
+        "env": env,
+        "fe_settings": config.fe_settings,
+        "step_size": config.step_size,
+        "models": config.models,
+    }
     dirs = {name: str(pol.directory) for name, pol in policies.items()}
     episodes: dict[tuple, Episode] = {}
 
@@ -225,18 +283,12 @@ def plan_episodes(spec: ArmSpec, policies: Mapping[str, TrainedPolicy], config: 
 
     plants = [(p, plant_effects(p)) for p in config.plants]
     budget_trajectories = config.budget_trajectories or config.trajectories[:1]
+    starts = _StartPressures(spec, config, controllers, policies)
     for traj in config.trajectories:
         resolved = config.resolved[traj]
         if "points" in config.tasks:
             targets = resolved.points
             ik = _ik(pcc, targets, f"'{traj}'")
-            starts = {c: ik for c in controllers}
-            if RL in controllers:  # the static study's RL starts: one seeded draw for the trajectory's points
-                gen = torch.Generator().manual_seed(config.seed)
-                rl_env = policies[RL].config.env
-                mdp = policy_mdp(policies[RL], spec, rl_env.control_period or spec.control.period)
-                tt = torch.tensor(targets)  # a copy: the record is shared
-                starts[RL] = mdp.start_pressures(tt, torch.zeros(len(tt), dtype=tt.dtype), gen).double().numpy()
             for hz in rates:
                 n = max(1, round(config.budget * hz))
                 for i in range(len(targets)):
@@ -246,7 +298,8 @@ def plan_episodes(spec: ArmSpec, policies: Mapping[str, TrainedPolicy], config: 
                                 add(
                                     task="points", trajectory=traj, point=i, payload=m, controller=c, plant=plant,
                                     effects=effects, control_hz=hz, targets=np.repeat(targets[i : i + 1], n + 1, 0),
-                                    ik=np.repeat(ik[i : i + 1], n + 1, 0), start=starts[c][i], seed=sensor_seed + i,
+                                    ik=np.repeat(ik[i : i + 1], n + 1, 0),
+                                    start=starts.points(c, traj, targets, ik, m)[i], seed=sensor_seed + i,
                                 )  # fmt: skip
         if "moving" not in config.tasks:
             continue
@@ -255,6 +308,7 @@ def plan_episodes(spec: ArmSpec, policies: Mapping[str, TrainedPolicy], config: 
         for hz in rates:
             n = max(1, round(lap * hz))
             targets = moving_targets(fine, np.arange(n + 1) / hz / lap)
+            lookahead = moving_targets(fine, np.arange(n + 1, n + 1 + LOOKAHEAD) / hz / lap)
             ik = _ik(pcc, targets, f"the moving '{traj}' target")
             variants = [(m, c, p, e) for m in config.payloads for c in controllers for p, e in plants]
             if config.effects_budget and hz == rates[0] and traj in budget_trajectories:
@@ -268,7 +322,8 @@ def plan_episodes(spec: ArmSpec, policies: Mapping[str, TrainedPolicy], config: 
             for m, c, plant, effects in variants:
                 add(
                     task="moving", trajectory=traj, point=-1, payload=m, controller=c, plant=plant, effects=effects,
-                    control_hz=hz, targets=targets, ik=ik, start=ik[0], seed=sensor_seed,
+                    control_hz=hz, targets=targets, ik=ik, start=starts.moving(c, targets[0], ik[0], m),
+                    seed=sensor_seed, lookahead=lookahead,
                 )  # fmt: skip
     return list(episodes.values())
 

@@ -1,36 +1,67 @@
-"""The controllers in time are built by name through one table: what each builder returns, and the refusals of a
-name the registry does not know or of a learned controller without its policy (no policy trained, no FE work)."""
+"""The controllers in time are built by name through one table: what each builder returns; the ported baselines
+decide exactly as the law they replace (the static study's damped-least-squares step through the MDP's action law);
+the refusals of a name the registry does not know, of a learned controller without its policy, and of a
+model-based controller without the models it plans with (no policy trained, no FE work)."""
 
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 import pytest
 import torch
 
+from controllers import Controller, ControllerStart, Observation
+from fidelity_levels import PCCModel
+from fidelity_levels.ik import level_tip_jacobian
 from softarm_fem import default_arm
 from softarm_fem.errors import SoftarmInputError
 from training.config import EnvConfig
-from validation.studies.evaluation.in_time.controllers import TIME_CONTROLLERS, time_controller
-from validation.studies.evaluation.registry import IK_OPEN_LOOP, JACOBIAN_CLOSED_LOOP, LEARNED
+from training.mdp import ReachMDP
+from validation.studies.evaluation.in_time.controllers import BUILDERS, TIME_CONTROLLERS, time_controller
+from validation.studies.evaluation.registry import (
+    CONTROLLERS,
+    IK_OPEN_LOOP,
+    JACOBIAN_CLOSED_LOOP,
+    LEARNED,
+    MODEL_BASED,
+)
+from validation.studies.evaluation.static.controllers import DEFAULT_DAMPING, dls_actions
 
 SPEC = default_arm()
 TARGET = np.array([0.1, 0.0, -0.36])  # [m] the circle's first point
 
 
+def _observe(measured: np.ndarray, commanded: np.ndarray, prior: np.ndarray, payload: float = 0.1) -> Observation:
+    return Observation(0, 0.0, measured, TARGET[None], payload, commanded[None], prior)
+
+
 def test_ik_open_loop_commands_the_ik_pressures_whatever_it_measures():
     law, dtype = time_controller(IK_OPEN_LOOP, SPEC, EnvConfig())
+    assert isinstance(law, Controller)
     ik = np.linspace(1e3, 6e3, 6)  # [Pa]
-    out = law(TARGET + 0.05, TARGET, 0.1, np.zeros(6), ik)
+    law.reset(ControllerStart(0.1, 10, ik, 0.1))
+    out = law.decide(_observe(TARGET + 0.05, np.zeros(6), ik))
     assert dtype == torch.float64
     np.testing.assert_array_equal(out, ik)
     assert out is not ik  # a new command, not the caller's array
 
 
-def test_the_jacobian_loop_moves_each_chamber_at_most_one_action_scale():
+def test_the_jacobian_loop_is_the_static_studys_step_law_bit_for_bit():
+    """The port decides exactly as the function it replaced: a = dls(J * scale, target - measured, lambda) through
+    `ReachMDP.apply_action`, the PCC Jacobian at the commanded pressures (computed here the old way)."""
     env = EnvConfig()
     law, dtype = time_controller(JACOBIAN_CLOSED_LOOP, SPEC, env)
     start = np.full(6, 20e3)  # [Pa]
-    out = law(TARGET + np.array([0.0, 0.0, 0.02]), TARGET, 0.1, start, start)
+    measured = TARGET + np.array([0.004, -0.01, 0.02])
+    law.reset(ControllerStart(0.1, 10, start, 0.1))
+    out = law.decide(_observe(measured, start, start))
+    mdp = ReachMDP(SPEC, dataclasses.replace(env, prior="none"), lambda p, m: p[:, :3], dtype=torch.float64)
+    p = torch.as_tensor(start, dtype=torch.float64).reshape(1, 6)
+    _, jac = level_tip_jacobian(PCCModel(SPEC), p, torch.full((1,), 0.1, dtype=torch.float64))
+    e = torch.as_tensor(TARGET - measured).reshape(1, 3)
+    expected, *_ = mdp.apply_action(p, dls_actions(jac * env.action_scale, e, DEFAULT_DAMPING))
+    np.testing.assert_array_equal(out, expected[0].numpy())
     step = np.abs(out - start)
     assert dtype == torch.float64 and step.max() > 0.0  # a 20 mm error moves the arm
     assert step.max() <= env.action_scale * (1 + 1e-12)  # the MDP's action law: one action scale per period [Pa]
@@ -46,3 +77,15 @@ def test_an_unknown_controller_is_refused_listing_the_valid_ones():
 def test_a_learned_controller_needs_its_policy_directory(name):
     with pytest.raises(SoftarmInputError, match=f"controller '{name}' needs a policy directory"):
         time_controller(name, SPEC, EnvConfig())
+
+
+@pytest.mark.parametrize("name", [n for n in MODEL_BASED if CONTROLLERS[n].needs])
+def test_a_model_based_controller_needs_its_models(name):
+    flags = {"reduced": "--reduced DIR", "reduced_time": "--reduced-time DIR", "tuning": "--tuning FILE"}
+    one_of = "|".join(flags[n] for n in CONTROLLERS[name].needs)
+    with pytest.raises(SoftarmInputError, match=f"controller '{name}' needs .*({one_of})"):
+        time_controller(name, SPEC, EnvConfig())
+
+
+def test_every_controller_in_time_has_a_builder():
+    assert set(BUILDERS) == set(TIME_CONTROLLERS)

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import torch
 
+from controllers import ControllerStart, Observation
 from fidelity_levels import PCCModel
 from fidelity_levels.fem import TaskwiseFE
 from fidelity_levels.time_fe import EFFECT_NAMES, Effects
@@ -94,8 +95,12 @@ def test_the_controller_decides_from_the_measured_tip_only():
     assert np.linalg.norm(noisy.measured[0] - noisy.tips[0]) > 1e-3  # 20 mm noise: the sensor is far off
     # the first decision is the law applied to what the sensor said, not to the true tip
     law, _ = time_controller("jacobian_closed_loop", spec, ep.env)
-    from_sensor = law(noisy.measured[0], ep.targets[0], ep.payload, noisy.commands[0], ep.ik[0])
-    from_truth = law(noisy.tips[0], ep.targets[0], ep.payload, noisy.commands[0], ep.ik[0])
+
+    def decide(measured: np.ndarray) -> np.ndarray:
+        law.reset(ControllerStart(1.0 / ep.control_hz, ep.steps, noisy.commands[0], ep.payload))
+        return law.decide(Observation(0, 0.0, measured, ep.targets[:1], ep.payload, noisy.commands[:1], ep.ik[0]))
+
+    from_sensor, from_truth = decide(noisy.measured[0]), decide(noisy.tips[0])
     np.testing.assert_allclose(noisy.commands[1], from_sensor, rtol=0, atol=1e-9)
     assert np.abs(from_truth - from_sensor).max() > 100.0
 
@@ -160,7 +165,7 @@ def test_moving_targets_run_along_the_trajectory_uniformly():
         ({"control_hz": (0.0,)}, "control rate 0.0 Hz is outside (0, 100] Hz"),
         ({"control_hz": (250.0,)}, "control rate 250.0 Hz is outside (0, 100] Hz"),
         ({"budget": -1.0}, "budget -1.0 s must be a finite number > 0 s"),
-        ({"controllers": ("pid",)}, "unknown controller 'pid'; valid controllers: ik_open_loop, jacobian_closed_loop,"),
+        ({"controllers": ("pid",)}, "unknown controller 'pid'; valid controllers: ik_open_loop, ff_pcc, ff_reduced,"),
         ({"controllers": ("rrl", "rrl")}, "controller 'rrl' named more than once; valid controllers: ik_open_loop"),
         ({"plants": ("fem",)}, "unknown plant 'fem'; valid: fem_static, fem_time"),
         ({"payloads": (9.0,)}, "payload 9000 g is outside [0, 5000] g"),
