@@ -79,10 +79,11 @@ class Feedforward:
         self.preview = preview_needed(self.period, self.lead) if config.preview is None else config.preview
         self.assumed_payload = float(assumed_payload)
         self._last: np.ndarray | None = None
+        self._last_target: np.ndarray | None = None
         self._payload = self.assumed_payload
 
     def reset(self, start: ControllerStart) -> None:
-        self._last = None
+        self._last, self._last_target = None, None
         self._payload = self.assumed_payload if start.payload is None else float(start.payload)
 
     @property
@@ -95,15 +96,19 @@ class Feedforward:
         if not math.isfinite(payload) or payload < 0.0:
             raise ValueError(f"payload estimate {payload!r} kg must be finite and >= 0 kg")
         self._payload = float(payload)
+        self._last_target = None  # the next decision inverts again at the new payload
 
     def target(self, observation: Observation) -> np.ndarray:
         """The target `lead` ahead on the preview (3,) [m] (the current one beyond a preview of 0)."""
         return lead_target(observation.preview[: self.preview + 1], self.period, self.lead)
 
     def decide(self, observation: Observation) -> np.ndarray:
-        p = self.inverse.solve(self.target(observation)[None], self._payload, initial=self._last)[0]
-        self._last = p[None]
-        return np.array(p, dtype=float)
+        target = self.target(observation)
+        if self._last is None or self._last_target is None or not np.array_equal(target, self._last_target):
+            # a fixed target is inverted once: a re-solve from the last solution would wander along the redundancy
+            self._last = self.inverse.solve(target[None], self._payload, initial=self._last)[0][None]
+            self._last_target = target
+        return np.array(self._last[0], dtype=float)
 
 
 __all__ = ["MAX_LEAD", "Feedforward", "FeedforwardConfig", "default_lead"]

@@ -42,8 +42,8 @@ class LevelInverse:
         level: a `fidelity_levels.protocol.TorchLevel` (PCC or the static reduced model).
         settings: IK settings.
         continuation: a warm-started solve first tries `continue_from` (a few Gauss-Newton steps, ~10x cheaper on
-            a trajectory's next target) and runs the full bounded solve only where it stalls. Off by default: the
-            evaluation's numbers in docs/ were measured with the full solve at every warm start.
+            a trajectory's next target) and runs the full bounded solve only where it stalls (the controllers in time
+            use it; off by default for a one-off solve).
     """
 
     def __init__(self, level: TorchLevel, settings: IKSettings | None = None, continuation: bool = False) -> None:

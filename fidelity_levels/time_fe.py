@@ -185,6 +185,19 @@ class TimeFEPlant:
         )
         return self._last
 
+    def backbone(self) -> np.ndarray:
+        """FE node positions (N + 1, 3) [m], base to tip, at the current time (after the last reset or step).
+
+        Raises:
+            RuntimeError: before `reset`.
+        """
+        if not self._started:
+            raise RuntimeError("call reset() before backbone()")
+        if self._dynamics is not None:
+            return self._dynamics.backbone()
+        assert self._static is not None  # the quasi-static solve of the last effective pressures (a kept solution)
+        return self._static.solve(self._last.effective, self._payload).positions.copy()
+
     @property
     def last(self) -> TimeStep:
         """The result of the last reset or step."""

@@ -128,6 +128,16 @@ class ArmDynamics:
             tips[k] = self.tip()
         return tips
 
+    def backbone(self) -> np.ndarray:
+        """Current node positions (N + 1, 3) [m], base to tip.
+
+        Raises:
+            RuntimeError: before `reset`.
+        """
+        if self._chain is None:
+            raise RuntimeError("call reset() before backbone()")
+        return self._chain.node_state()[0]
+
     def tip(self) -> np.ndarray:
         """Current tip position (3,) [m]."""
         assert self._chain is not None

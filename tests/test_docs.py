@@ -14,7 +14,7 @@ from validation.pipeline.results_page import load_run, readme_block, results_mar
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
 README = ROOT / "README.md"
-README_MAX_BYTES = 10 * 1024
+README_MAX_BYTES = 11 * 1024  # the front door: two commands, one headline table, the verdicts, links
 PAGES = [README, *sorted(DOCS.glob("*.md"))]
 LINK = re.compile(r"!?\[[^\]]*\]\(([^)\s]+)(?:\s+\"[^\"]*\")?\)")
 FENCE = re.compile(r"```.*?```", re.DOTALL)
@@ -33,6 +33,17 @@ def test_results_md_is_what_the_summary_gives(run):
 def test_the_readme_headline_is_what_the_summary_gives(run):
     text = README.read_text()
     assert splice_readme(text, readme_block(run, README), README) == text, f"stale: run {REGENERATE}"
+
+
+CONTROL_JSON = ROOT / "docs" / "control_in_time.json"
+
+
+@pytest.mark.skipif(not CONTROL_JSON.is_file(), reason="no control study in time published in docs/")
+def test_the_control_page_and_the_readme_are_what_the_control_json_gives():
+    from validation.studies.evaluation.in_time.page import spliced
+
+    for path, full in ((ROOT / "docs" / "control_in_time.md", True), (README, False)):
+        assert spliced(CONTROL_JSON, path, full) == path.read_text(), f"{path} is stale: run softarm results --control"
 
 
 def test_the_readme_is_a_front_door():

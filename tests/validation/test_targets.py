@@ -178,7 +178,7 @@ def test_a_missing_target_file_is_refused_with_its_name_before_any_work(tmp_path
 
 
 def test_evaluate_time_names_a_target_file_in_the_budget_and_the_lap_times(square):
-    from validation.cli.evaluate import time_config_from_args
+    from validation.cli._evaluate_time import time_config_from_args
 
     def config(*flags: str) -> TimeEvaluationConfig:
         return time_config_from_args(build_parser().parse_args(["evaluate", "--time", "--targets", square, *flags]))

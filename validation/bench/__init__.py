@@ -1,7 +1,7 @@
 """`softarm bench`: throughput of every level, measured on this machine.
 
 Each entry of `BENCHMARKS` is a callable `f(quick: bool) -> dict[str, float]`; each level's lives in its own module
-(`fem`, `reduced`, `training`), PCC's here.
+(`fem`, `reduced`, `training`, `mpc`), PCC's here.
 """
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ from fidelity_levels import PCCModel
 from softarm_fem import default_arm
 from validation.bench.fem import bench_fem
 from validation.bench.fem_in_time import bench_fem_in_time
+from validation.bench.mpc import bench_mpc
 from validation.bench.rates import best_rate
 from validation.bench.reduced import bench_reduced
 from validation.bench.reduced_time import bench_reduced_time
@@ -44,6 +45,7 @@ BENCHMARKS: list[Callable[[bool], dict[str, float]]] = [
     bench_env_steps,
     bench_reduced,
     bench_reduced_time,
+    bench_mpc,
 ]
 """Every benchmark `softarm bench` runs, in order."""
 
@@ -52,6 +54,7 @@ __all__ = [
     "bench_env_steps",
     "bench_fem",
     "bench_fem_in_time",
+    "bench_mpc",
     "bench_pcc",
     "bench_reduced",
     "bench_reduced_time",

@@ -16,7 +16,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         description="Every number of the page comes from SUMMARY_JSON and the stage files beside it (verify.json, "
         "calibration.json); sections whose data is missing say so.",
     )
-    p.add_argument("summary", metavar="SUMMARY_JSON", help="a pipeline run's summary.json")
+    p.add_argument("summary", metavar="SUMMARY_JSON", nargs="?", default=None, help="a pipeline run's summary.json")
     p.add_argument(
         "--out", metavar="MD", type=output_file, default=None, help="the page to write (default: results.md beside it)"
     )
@@ -27,6 +27,14 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--report", metavar="MD", type=output_file, default=None, help="also write the run's report.md again to MD"
     )
     p.add_argument(
+        "--control",
+        metavar="JSON",
+        default=None,
+        help="also write the control study in time from this `softarm evaluate --time --json` file: its block in "
+        "--control-page and (with --readme) its summary in the README",
+    )
+    p.add_argument("--control-page", metavar="MD", default="docs/control_in_time.md", help="the control study's page")
+    p.add_argument(
         "--check",
         action="store_true",
         help="write nothing; exit 1 if --out (and --readme) differ from what the summary gives",
@@ -36,14 +44,24 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from validation.pipeline.results_page import rewrite_report, write_results
+    from validation.studies.evaluation.in_time.page import write_pages
 
     out = console()
-    page = Path(args.out) if args.out else Path(args.summary).parent / "results.md"
+    if args.summary is None and args.control is None:
+        raise SoftarmInputError("give SUMMARY_JSON (a pipeline run's summary.json) or --control JSON")
     if args.check:
+        if args.summary is None:
+            raise SoftarmInputError("--check checks the pages of SUMMARY_JSON: give it")
+        page = Path(args.out) if args.out else Path(args.summary).parent / "results.md"
         return check(args.summary, page, None if args.readme is None else Path(args.readme))
-    for path in write_results(args.summary, page, args.readme):
-        out.print(f"wrote {path}")
-    if args.report:
+    if args.summary is not None:
+        page = Path(args.out) if args.out else Path(args.summary).parent / "results.md"
+        for path in write_results(args.summary, page, args.readme):
+            out.print(f"wrote {path}")
+    if args.control is not None:
+        for path in write_pages(args.control, args.control_page, args.readme):
+            out.print(f"wrote {path}")
+    if args.report and args.summary is not None:
         out.print(f"wrote {rewrite_report(args.summary, args.report)}")
     return 0
 

@@ -17,7 +17,8 @@ from softarm_fem import ArmSpec
 from softarm_fem.errors import SoftarmInputError
 from validation.pipeline.context import PipelineConfig
 from validation.studies.evaluation.policies import policy_name
-from validation.studies.evaluation.registry import IK_OPEN_LOOP, JACOBIAN_CLOSED_LOOP, RL, RRL
+from validation.studies.evaluation.registry import RL, RRL
+from validation.studies.training_in_time.ladder import LADDER_POLICIES
 
 if TYPE_CHECKING:  # the levels and training (torch, rsl-rl) are imported only by the stages that need them
     from fidelity_levels.protocol import TorchLevel
@@ -63,7 +64,7 @@ REDUCED = Variant(
     randomised=False,
     infix="",
     budgets=lambda c: (c.rrl_steps, c.rl_steps),
-    controllers=(RRL, RL, JACOBIAN_CLOSED_LOOP, IK_OPEN_LOOP),  # its ladder rows also hold the model-based baselines
+    controllers=LADDER_POLICIES,  # its ladder rows also hold every model-based controller the evaluation ran
     main=True,
 )
 """The paper's: the static reduced model, every seed; Table 1 and the evaluation in time use its policies."""

@@ -37,9 +37,16 @@ TRAIN_LEVELS = ("pcc", "reduced", "reduced_time")
 """Training levels of the ladder (`train_level`)."""
 EVAL_PLANTS = ("fem_static", "fem_time")
 """Evaluation plants of the ladder (`eval_plant`)."""
-LADDER_POLICIES = (RRL, RL, JACOBIAN_CLOSED_LOOP, IK_OPEN_LOOP)
+LADDER_POLICIES = (
+    RRL,
+    RL,
+    JACOBIAN_CLOSED_LOOP,
+    IK_OPEN_LOOP,
+    *(c for c in MODEL_BASED if c not in (JACOBIAN_CLOSED_LOOP, IK_OPEN_LOOP)),
+)
 """The controllers of the ladder (`policy`), in the ladder's own order: the learned ones first, then the model-based
-ones, built on the PCC model and trained on nothing."""
+ones (trained on nothing): the paper's two, then those built from the calibrated models, in registry order. A
+ladder holds the cells of those its evaluation ran."""
 
 
 @dataclass(frozen=True)

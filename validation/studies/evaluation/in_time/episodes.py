@@ -63,6 +63,8 @@ class Episode:
         lookahead: the reference after the episode's end, at t_{N+1}, t_{N+2}, .. (a closed curve goes on round;
             empty: the last target holds), for the preview of the last decisions. Shape: (P, 3) [m].
         models: the calibrated models and the tuning of the model-based controllers.
+        payload_told: whether the controller is told the payload (False: it sees None, as a lab with an unknown
+            load; the plant carries `payload` all the same).
     """
 
     task: str
@@ -83,6 +85,7 @@ class Episode:
     step_size: float = DEFAULT_TIME_STEP
     lookahead: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     models: ControllerModels = field(default_factory=ControllerModels)
+    payload_told: bool = True
 
     @property
     def steps(self) -> int:
@@ -95,8 +98,9 @@ class Episode:
         return self.steps / self.control_hz
 
     @property
-    def key(self) -> tuple[str, str, int, float, str, str, str, float]:
-        """(task, trajectory, point, payload [g], controller, plant, effects label, control rate [Hz])."""
+    def key(self) -> tuple[str, str, int, float, str, str, str, float, bool]:
+        """(task, trajectory, point, payload [g], controller, plant, effects label, control rate [Hz], payload
+        told)."""
         return (
             self.task,
             self.trajectory,
@@ -106,6 +110,7 @@ class Episode:
             self.plant,
             self.effects.label,
             self.control_hz,
+            self.payload_told,
         )
 
 
@@ -169,14 +174,15 @@ def run_episode(spec: ArmSpec, episode: Episode) -> EpisodeResult:
         measured[0] = plant.reset(command, ep.payload, seed=ep.seed)
         tips[0] = plant.last.tip
         commands[0] = command
-        controller.reset(ControllerStart(period, n, commands[0].copy(), ep.payload))
+        stated = ep.payload if ep.payload_told else None
+        controller.reset(ControllerStart(period, n, commands[0].copy(), stated))
         for k in range(n):
             obs = Observation(
                 step=k,
                 time=float(times[k]),
                 measured=measured[k].copy(),
                 preview=preview_window(reference, k, controller.preview),
-                payload=ep.payload,
+                payload=stated,
                 commands=commands[: k + 1].copy(),
                 prior=ep.ik[k].copy(),
             )

@@ -39,11 +39,12 @@ class TableData:
 
 
 def _main_rows(report: TimeReport, task: str) -> list[TimeRow]:
-    return [r for r in report.rows if r.task == task and MAIN_EFFECTS.get(r.plant) == r.effects]
+    return [r for r in report.rows if r.task == task and MAIN_EFFECTS.get(r.plant) == r.effects and r.payload_told]
 
 
 def _mm(v: float) -> str:
-    return "failed" if not np.isfinite(v) else f"{v:.1f}"
+    """[mm] to one decimal, to two below 10 mm (the model-based controllers' sub-millimetre errors)."""
+    return "failed" if not np.isfinite(v) else (f"{v:.2f}" if abs(v) < 10.0 else f"{v:.1f}")
 
 
 def time_tables(report: TimeReport) -> list[TableData]:
@@ -88,6 +89,32 @@ def time_tables(report: TimeReport) -> list[TableData]:
             "MAE with all effects on minus MAE with one off [mm] (total: all on minus all off)"
         )
         out.append(TableData(title, ["trajectory", "controller", "MAE all on [mm]", *effects], body))
+    untold = [r for r in report.rows if not r.payload_told]
+    if untold:
+        told = {
+            (r.task, r.trajectory, r.payload_g, r.controller, r.plant, r.control_hz, r.effects): r
+            for r in report.rows
+            if r.payload_told
+        }
+        body = []
+        for r in untold:
+            ref = told.get((r.task, r.trajectory, r.payload_g, r.controller, r.plant, r.control_hz, r.effects))
+            ratio = "" if ref is None or not ref.mae_mm > 0 else f"{r.mae_mm / ref.mae_mm:.2f}"
+            known = "" if ref is None else _mm(ref.mae_mm)
+            body.append(
+                [r.task, r.trajectory, f"{r.payload_g:g}", r.controller, f"{r.plant.removeprefix('fem_')} "
+                 f"{r.control_hz:g} Hz", known, _mm(r.mae_mm), ratio]
+            )  # fmt: skip
+        title = "payload not told to the controller: MAE told / not told [mm] and their ratio"
+        header = ["task", "trajectory", "payload [g]", "controller", "plant", "told", "not told", "ratio"]
+        out.append(TableData(title, header, body))
+    if report.controller_stats:
+        body = [
+            [c, f"{v.get('decisions', 0):.0f}", f"{v.get('fallbacks', 0):.0f}", f"{v.get('decide_ms_max', 0.0):.0f}"]
+            for c, v in report.controller_stats.items()
+        ]
+        title = "controller statistics over every episode (MPC: QP steps that fell back to the feedforward)"
+        out.append(TableData(title, ["controller", "decisions", "fallbacks", "slowest decision [ms]"], body))
     return out
 
 

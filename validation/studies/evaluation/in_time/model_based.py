@@ -31,7 +31,7 @@ def _lead(inputs: ControllerInputs) -> float:
 
 
 def build_ff_pcc(inputs: ControllerInputs) -> tuple[Controller, torch.dtype]:
-    inverse = LevelInverse(pcc_model(inputs.spec))
+    inverse = LevelInverse(pcc_model(inputs.spec), continuation=True)
     ff = Feedforward(inputs.name, inverse, inputs.spec, inputs.control_period, FeedforwardConfig(lead=_lead(inputs)))
     return ff, torch.float64
 
@@ -40,7 +40,7 @@ def reduced_feedforward(inputs: ControllerInputs) -> Feedforward:
     """The reduced model's feedforward with preview at the tuned (or the arm's default) lead."""
     model = reduced_model(inputs.models.need("reduced", inputs.name), inputs.spec)
     cfg = FeedforwardConfig(lead=_lead(inputs))
-    return Feedforward(inputs.name, LevelInverse(model), inputs.spec, inputs.control_period, cfg)
+    return Feedforward(inputs.name, LevelInverse(model, continuation=True), inputs.spec, inputs.control_period, cfg)
 
 
 def build_ff_reduced(inputs: ControllerInputs) -> tuple[Controller, torch.dtype]:
@@ -67,7 +67,7 @@ class LinearisedMPC:
         horizon = inputs.models.tuned(inputs.name).at(1.0 / self.period).mpc_horizon
         self.config = MPCConfig(horizon=horizon)
         self.preview = math.ceil(horizon / self.period - 1e-9)
-        self.inverse = LevelInverse(self.static)
+        self.inverse = LevelInverse(self.static, continuation=True)
         self._mpc: ModelPredictiveController | None = None
 
     def reset(self, start: ControllerStart) -> None:

@@ -20,7 +20,18 @@ from softarm_fem import ArmSpec
 from validation.studies.evaluation.in_time.episodes import Episode, EpisodeResult
 from validation.units import to_mm
 
-ROW_KEYS = ("task", "trajectory", "payload_g", "controller", "plant", "control_hz", "mae_mm", "final_mm", "effects")
+ROW_KEYS = (
+    "task",
+    "trajectory",
+    "payload_g",
+    "controller",
+    "plant",
+    "control_hz",
+    "mae_mm",
+    "final_mm",
+    "effects",
+    "payload_told",
+)
 """The keys of every row of the JSON."""
 
 
@@ -37,6 +48,7 @@ class TimeRow:
     mae_mm: float  # [mm] points: mean error over the last settle window; moving: mean error over the lap
     final_mm: float  # [mm] error at the end of the episode (points: mean over the points)
     effects: str  # `Effects.label` of the plant: "none" for fem_static, "all" (or the effects on) for fem_time
+    payload_told: bool = True  # False: the controller was not told the payload (it estimated what it needed)
 
 
 @dataclass(frozen=True)
@@ -158,24 +170,29 @@ def summarise(spec: ArmSpec, episodes: list[Episode], results: list[EpisodeResul
     groups: dict[tuple, list[tuple[Episode, EpisodeResult]]] = defaultdict(list)
     for ep, res in zip(episodes, results, strict=True):
         g = round(ep.payload * 1e3, 9)
-        groups[(ep.task, ep.trajectory, g, ep.controller, ep.plant, ep.control_hz, ep.effects.label)].append((ep, res))
+        key = (ep.task, ep.trajectory, g, ep.controller, ep.plant, ep.control_hz, ep.effects.label, ep.payload_told)
+        groups[key].append((ep, res))
     rows, curves = [], []
     tracks: dict[tuple[str, float, str, str, float, str], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
-    for (task, traj, g, c, plant, hz, label), members in groups.items():
+    for (task, traj, g, c, plant, hz, label, told), members in groups.items():
         failed = any(res.failure for _, res in members)
         errs = np.stack([res.errors for _, res in members])  # (points, N + 1)
         if task == "points":
             window = min(errs.shape[1] - 1, max(1, round(settle_window * hz)))
             mae, final = errs[:, -window:].mean(), errs[:, -1].mean()
             times = members[0][1].times
-            curves.append(ConvergenceCurve(traj, g, c, plant, hz, label, times.tolist(), to_mm(errs.mean(0)).tolist()))
+            if told:  # the curves and tracks are of the controllers told the payload
+                curves.append(
+                    ConvergenceCurve(traj, g, c, plant, hz, label, times.tolist(), to_mm(errs.mean(0)).tolist())
+                )
         else:
             ep, res = members[0]
             mae, final = errs[0, 1:].mean(), errs[0, -1]
-            tracks[(traj, g, c, plant, hz, label)] = (res.times, ep.targets, res.tips)
+            if told:
+                tracks[(traj, g, c, plant, hz, label)] = (res.times, ep.targets, res.tips)
         nan = float("nan")
         mae_mm, final_mm = (nan, nan) if failed else (float(to_mm(mae)), float(to_mm(final)))
-        rows.append(TimeRow(task, traj, g, c, plant, hz, mae_mm, final_mm, label))
+        rows.append(TimeRow(task, traj, g, c, plant, hz, mae_mm, final_mm, label, told))
     wall: dict[str, float] = defaultdict(float)
     cpu: dict[str, float] = defaultdict(float)
     stats: dict[str, dict[str, float]] = defaultdict(dict)
@@ -204,9 +221,10 @@ def summarise(spec: ArmSpec, episodes: list[Episode], results: list[EpisodeResul
 
 def effects_budget(rows: list[TimeRow]) -> list[BudgetRow]:
     """Per moving target, payload, rate and controller that was also run with effects off: each effect's budget."""
-    by_key = {(r.task, r.trajectory, r.payload_g, r.controller, r.control_hz, r.plant, r.effects): r for r in rows}
+    told = [r for r in rows if r.payload_told]
+    by_key = {(r.task, r.trajectory, r.payload_g, r.controller, r.control_hz, r.plant, r.effects): r for r in told}
     out = []
-    for r in rows:
+    for r in told:
         if (r.task, r.plant, r.effects) != ("moving", "fem_time", "all"):
             continue
         key = (r.trajectory, r.payload_g, r.controller, r.control_hz)

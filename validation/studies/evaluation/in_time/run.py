@@ -95,6 +95,7 @@ class TimeEvaluationConfig:
     fe_settings: FESettings = field(default_factory=FESettings)
     step_size: float = DEFAULT_TIME_STEP  # [s] largest integrator step of the time plant
     models: ControllerModels = field(default_factory=ControllerModels)  # what the model-based controllers plan with
+    payload_unknown: bool = False  # also run each controller that inverts at the stated payload without being told it
 
     def __post_init__(self) -> None:
         check_controllers(self.controllers or (), TIME_CONTROLLERS)
@@ -251,6 +252,13 @@ class _StartPressures:
         return self._reduced_ik(first[None], payload)[0] if CONTROLLERS[c].start == "reduced" else ik
 
 
+def _told(config: TimeEvaluationConfig, controller: str) -> tuple[bool, ...]:
+    """Whether controller's episodes are told the payload: (True,), or (True, False) with `payload_unknown` for a
+    controller that inverts the reduced model at the stated payload."""
+    uses = CONTROLLERS[controller].start == "reduced"
+    return (True, False) if config.payload_unknown and uses else (True,)
+
+
 def plan_episodes(spec: ArmSpec, policies: Mapping[str, TrainedPolicy], config: TimeEvaluationConfig) -> list[Episode]:
     """Every episode of the evaluation, each once (a budget run that is also a main run is not repeated).
 
@@ -295,12 +303,15 @@ def plan_episodes(spec: ArmSpec, policies: Mapping[str, TrainedPolicy], config: 
                     for m in config.payloads:
                         for c in controllers:
                             for plant, effects in plants:
-                                add(
-                                    task="points", trajectory=traj, point=i, payload=m, controller=c, plant=plant,
-                                    effects=effects, control_hz=hz, targets=np.repeat(targets[i : i + 1], n + 1, 0),
-                                    ik=np.repeat(ik[i : i + 1], n + 1, 0),
-                                    start=starts.points(c, traj, targets, ik, m)[i], seed=sensor_seed + i,
-                                )  # fmt: skip
+                                for told in _told(config, c):
+                                    add(
+                                        task="points", trajectory=traj, point=i, payload=m, controller=c, plant=plant,
+                                        effects=effects, control_hz=hz,
+                                        targets=np.repeat(targets[i : i + 1], n + 1, 0),
+                                        ik=np.repeat(ik[i : i + 1], n + 1, 0),
+                                        start=starts.points(c, traj, targets, ik, m if told else 0.0)[i],
+                                        seed=sensor_seed + i, payload_told=told,
+                                    )  # fmt: skip
         if "moving" not in config.tasks:
             continue
         lap = config.lap_time(traj)
@@ -319,11 +330,20 @@ def plan_episodes(spec: ArmSpec, policies: Mapping[str, TrainedPolicy], config: 
                     for c in controllers
                     for e in EFFECT_NAMES
                 ]
-            for m, c, plant, effects in variants:
+            told_variants = [(m, c, p, e, True) for m, c, p, e in variants]
+            told_variants += [
+                (m, c, p, e, False)
+                for m in config.payloads
+                for c in controllers
+                for p, e in plants
+                if False in _told(config, c)
+            ]
+            for m, c, plant, effects, told in told_variants:
                 add(
                     task="moving", trajectory=traj, point=-1, payload=m, controller=c, plant=plant, effects=effects,
-                    control_hz=hz, targets=targets, ik=ik, start=starts.moving(c, targets[0], ik[0], m),
-                    seed=sensor_seed, lookahead=lookahead,
+                    control_hz=hz, targets=targets, ik=ik,
+                    start=starts.moving(c, targets[0], ik[0], m if told else 0.0), seed=sensor_seed,
+                    lookahead=lookahead, payload_told=told,
                 )  # fmt: skip
     return list(episodes.values())
 

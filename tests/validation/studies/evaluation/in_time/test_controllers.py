@@ -89,3 +89,43 @@ def test_a_model_based_controller_needs_its_models(name):
 
 def test_every_controller_in_time_has_a_builder():
     assert set(BUILDERS) == set(TIME_CONTROLLERS)
+
+
+def test_an_episode_through_the_protocol_is_the_old_callable_loop_bit_for_bit():
+    """The loop before the controller protocol called ``law(measured, target, payload, commanded, ik)`` once per
+    period and stepped the plant with its output; run that loop here with the static study's step law and compare
+    the whole episode (commands, tips, readings) with `run_episode` through the protocol."""
+    from fidelity_levels.time_fe import TimeFEPlant
+    from validation.studies.evaluation.in_time.episodes import run_episode
+    from validation.studies.evaluation.in_time.run import TimeEvaluationConfig, plan_episodes
+
+    cfg = TimeEvaluationConfig(
+        trajectories=("circle",), payloads=(0.1,), controllers=(JACOBIAN_CLOSED_LOOP,), plants=("fem_time",),
+        tasks=("moving",), lap_times=(("circle", 0.6),), control_hz=(10.0,), effects_budget=False,
+    )  # fmt: skip
+    (ep,) = plan_episodes(SPEC, {}, cfg)
+    new = run_episode(SPEC, ep)
+    env = ep.env
+    mdp = ReachMDP(SPEC, dataclasses.replace(env, prior="none"), lambda p, m: p[:, :3], dtype=torch.float64)
+    pcc = PCCModel(SPEC)
+
+    def old_law(measured, target, payload, commanded, ik):  # the callable the loop used to call
+        p = torch.as_tensor(commanded, dtype=torch.float64).reshape(1, 6)
+        _, jac = level_tip_jacobian(pcc, p, torch.full((1,), payload, dtype=torch.float64))
+        e = torch.as_tensor(target - measured, dtype=torch.float64).reshape(1, 3)
+        out, *_ = mdp.apply_action(p, dls_actions(jac * env.action_scale, e, DEFAULT_DAMPING))
+        return out[0].double().numpy()
+
+    plant = TimeFEPlant(SPEC, ep.fe_settings, ep.effects, ep.step_size, 1.0 / ep.control_hz)
+    command = np.asarray(ep.start, dtype=float)
+    measured = [plant.reset(command, ep.payload, seed=ep.seed)]
+    commands, tips = [command], [plant.last.tip]
+    for k in range(ep.steps):
+        command = old_law(measured[k], ep.targets[k], ep.payload, command, ep.ik[k])
+        step = plant.step(command)
+        commands.append(command)
+        tips.append(step.tip)
+        measured.append(step.measured)
+    np.testing.assert_array_equal(new.commands, np.array(commands))
+    np.testing.assert_array_equal(new.tips, np.array(tips))
+    np.testing.assert_array_equal(new.measured, np.array(measured))
