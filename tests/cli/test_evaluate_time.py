@@ -77,6 +77,16 @@ def one_line_error(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
         (["--payloads", "-100"], "payload -100 g is outside [0, 5000] g"),
         (["--reduced", "x.pt"], "x.pt does not exist"),
         (["--tuning", "nowhere.json"], "nowhere.json does not exist"),
+        (["--controllers", "ff_integral"], "controller 'ff_integral' needs the reduced model: pass --reduced DIR"),
+        (["--controllers", "ik_open_loop", "--animate", "ik_open_loop"], "--animate writes into the --plots folder"),
+        (
+            ["--controllers", "ik_open_loop", "--animate", "mpc", "--plots", "figs"],
+            "--animate: controller 'mpc' cannot run in this evaluation; valid controllers: ik_open_loop",
+        ),
+        (
+            ["--controllers", "ik_open_loop", "--tasks", "points", "--animate", "ik_open_loop", "--plots", "figs"],
+            "--animate animates the moving task",
+        ),
         (["--workers", "0"], "argument --workers: 0 must be an integer >= 1"),
     ],
 )

@@ -207,7 +207,7 @@ def time_config_from_args(args: argparse.Namespace, policy_periods: Iterable[flo
     return dataclasses.replace(d, **kw)
 
 
-def parse_controllers(text: str, valid: Sequence[str]) -> tuple[str, ...]:
+def parse_controllers(text: str, valid: Sequence[str], flag: str = "--controllers") -> tuple[str, ...]:
     """'a,b' into controller names (at least one), each checked against the registry and `valid`
     (`check_controllers`: an unknown or repeated name is refused in one line listing the valid ones)."""
     names = tuple(s.strip() for s in text.split(",") if s.strip())
@@ -216,7 +216,7 @@ def parse_controllers(text: str, valid: Sequence[str]) -> tuple[str, ...]:
             raise SoftarmInputError(f"{text!r} is empty; valid controllers: {', '.join(valid)}")
         return check_controllers(names, valid)
     except SoftarmInputError as exc:
-        raise SoftarmInputError(f"--controllers: {exc}") from None
+        raise SoftarmInputError(f"{flag}: {exc}") from None
 
 
 def parse_lap_times(
@@ -260,7 +260,7 @@ def run_time(args: argparse.Namespace) -> int:
             raise SoftarmInputError("--animate writes into the --plots folder: give --plots DIR")
         if "moving" not in config.tasks:
             raise SoftarmInputError("--animate animates the moving task: add 'moving' to --tasks")
-        animated = parse_controllers(args.animate, config.controllers or TIME_CONTROLLERS)
+        animated = parse_controllers(args.animate, config.controllers or TIME_CONTROLLERS, "--animate")
         missing = [c for c in animated if not any(e.controller == c for e in episodes)]
         if missing:
             raise SoftarmInputError(f"--animate: {', '.join(missing)} not among the controllers evaluated")
@@ -339,7 +339,7 @@ def write_animations(
 
     traj, hz = config.trajectories[0], config.rates(spec)[0]
     out = []
-    for c in parse_controllers(args.animate, config.controllers or TIME_CONTROLLERS):
+    for c in parse_controllers(args.animate, config.controllers or TIME_CONTROLLERS, "--animate"):
         mine = [
             e
             for e in episodes

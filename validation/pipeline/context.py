@@ -59,6 +59,11 @@ class PipelineConfig:
     time_rl_steps: int = 1_000_000
     time_moving_target: bool = True  # train in time on moving targets (the ladder tracks moving targets)
     time_fe_targets_per_payload: int = 2  # [-] held-out targets per payload of each checkpoint on the FE in time
+    # the model-based controllers in time (with the ladder: they plan on its calibration in time), tuned by
+    # `softarm tune` at `tune_points` points of each trajectory at each of `tune_payloads` (None: its defaults)
+    time_model_based: bool = True
+    tune_points: int | None = None  # [-]
+    tune_payloads: tuple[float, ...] | None = None  # [kg]
 
     @staticmethod
     def quick_config() -> PipelineConfig:
@@ -88,6 +93,8 @@ class PipelineConfig:
             time_rrl_steps=30_000,
             time_rl_steps=30_000,
             time_fe_targets_per_payload=1,
+            tune_points=1,
+            tune_payloads=(0.0, 0.3),
         )
 
 

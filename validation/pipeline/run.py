@@ -37,6 +37,7 @@ from validation.pipeline.stages_in_time import (
     evaluate_in_time_stage,
     ladder_stage,
     ladder_variant_stage,
+    tune_stage,
 )
 from validation.pipeline.stages_static import (
     calibrate_stage,
@@ -85,13 +86,21 @@ class Pipeline:
         }
         first = {policy_name(prior): rs[0].directory for prior, rs in runs.items()}
         evaluation = evaluate_stage(ctx, cal.artifact, first)
-        in_time = evaluate_in_time_stage(ctx, first)
         time_cal: dict[str, Any] = {}
+        models = None
+        if ctx.config.ladder:  # the calibration in time first: the model-based controllers in time plan on it
+            time_cal = calibrate_in_time_stage(ctx, cal.artifact)
+            if ctx.config.time_model_based:
+                from controllers.tuning import Tuning
+                from validation.studies.evaluation.in_time.models import ControllerModels
+
+                tuning = Tuning.load(tune_stage(ctx, str(time_cal["artifact"])), ctx.spec)
+                models = ControllerModels(cal.artifact, str(time_cal["artifact"]), tuning)
+        in_time = evaluate_in_time_stage(ctx, first, models)
         ladder: list[dict[str, Any]] = []
         gaps: list[dict[str, Any]] = []
         efficiency_time: dict[str, Any] = {}
         if ctx.config.ladder:
-            time_cal = calibrate_in_time_stage(ctx, cal.artifact)
 
             def artifact(v: Variant) -> str:  # a variant in time trains on the calibration in time
                 return str(time_cal["artifact"]) if v.in_time else cal.artifact

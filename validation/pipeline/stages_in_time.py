@@ -28,6 +28,9 @@ from validation.studies.evaluation.registry import RL, RRL
 if TYPE_CHECKING:
     from fidelity_levels.reduced_time import ReducedTimeFitConfig
     from training.config import Prior
+    from training.policy import TrainedPolicy
+    from validation.studies.evaluation.in_time.models import ControllerModels
+    from validation.studies.evaluation.in_time.results import TimeReport
     from validation.studies.evaluation.in_time.run import TimeEvaluationConfig
     from validation.studies.training_in_time.efficiency import TimeCrossing
 
@@ -88,20 +91,54 @@ def calibrate_in_time_stage(ctx: PipelineContext, static_artifact: str) -> dict[
     return with_key(document, key)
 
 
-def evaluate_in_time_stage(ctx: PipelineContext, policy_dirs: Mapping[str, str]) -> dict[str, Any]:
+def tune_stage(ctx: PipelineContext, reduced_time_artifact: str) -> str:
+    """The model-based controllers' tuning on the dynamic reduced model (`softarm tune`, into out/calibrate): the
+    tuning file's path."""
+    from controllers.tuning import TUNING_FILE
+    from validation.studies.tuning import TuneConfig, tune_controllers
+
+    base = TuneConfig()
+    c = ctx.config
+    cfg = dataclasses.replace(
+        base,
+        points=base.points if c.tune_points is None else c.tune_points,
+        payloads=base.payloads if c.tune_payloads is None else tuple(c.tune_payloads),
+        control_hz=None if c.time_rates is None else tuple(c.time_rates),
+    )
+    path = ctx.out / CALIBRATE_SUBDIR / TUNING_FILE
+    key = stage_hash(ctx.spec, "tune", cfg, file_hash(Path(reduced_time_artifact) / "metadata.json"))
+    stamp = ctx.out / "tune.json"
+    if cached_stage(stamp, key) is not None and path.exists():
+        ctx.reuse("tune")
+        return str(path)
+    ctx.log("[tune] gains, leads and horizons of the model-based controllers on the dynamic reduced model ...")
+    tuning = tune_controllers(ctx.spec, reduced_time_artifact, cfg)
+    tuning.save(path, ctx.spec)
+    write_json(stamp, with_key({"tuning": str(path), "rates": [dataclasses.asdict(r) for r in tuning.rates]}, key))
+    return str(path)
+
+
+def evaluate_in_time_stage(
+    ctx: PipelineContext, policy_dirs: Mapping[str, str], models: ControllerModels | None = None
+) -> dict[str, Any]:
     """Every controller on the static FE and on the FE in time (`softarm evaluate --time`; `policy_dirs`: policy
-    name -> directory): evaluate_time.json, the tracking and convergence figures; its JSON (without the key)."""
+    name -> directory; `models`: what the model-based controllers plan with, None: only those that need nothing):
+    evaluate_time.json, the tracking and convergence figures, and (with models) the animations of the best
+    model-based controller and of RRL on the moving circle; its JSON (without the key)."""
     from validation.studies.evaluation.in_time.figures import plot_time_convergence, plot_time_tracking
+    from validation.studies.evaluation.in_time.models import ControllerModels
     from validation.studies.evaluation.in_time.run import evaluate_in_time
     from validation.studies.evaluation.policies import load_policies
 
-    cfg = time_evaluation_config(ctx.config)
+    models = models or ControllerModels()
+    cfg = dataclasses.replace(time_evaluation_config(ctx.config), models=models)
     key = stage_hash(
         ctx.spec,
         "evaluate_time",
-        cfg,
+        time_evaluation_config(ctx.config),
         sorted(policy_dirs.items()),
         [file_hash(Path(d) / "policy.json") for d in policy_dirs.values()],
+        *_model_hashes(models),
     )
     path = ctx.out / "evaluate_time.json"
     if (hit := cached_stage(path, key)) is not None:
@@ -117,11 +154,57 @@ def evaluate_in_time_stage(ctx: PipelineContext, policy_dirs: Mapping[str, str])
     report = evaluate_in_time(ctx.spec, policies, cfg, progress=progress)
     if "moving" in cfg.tasks:
         plot_time_tracking(report, ctx.figures / "time_tracking.png")
+        if models.tuning is not None:
+            _animate_best(ctx, report, cfg, policies)
     if "points" in cfg.tasks:
         plot_time_convergence(report, ctx.figures / "time_convergence.png")
     document = report.to_dict()
     write_json(path, with_key(document, key))
     return document
+
+
+def _model_hashes(models: ControllerModels) -> list[str]:
+    """What the stage key of an evaluation with `models` records of them (nothing without models: the key of a run
+    without the model-based controllers is unchanged)."""
+    out = []
+    for folder in (models.reduced, models.reduced_time):
+        if folder is not None:
+            out.append(file_hash(Path(folder) / "metadata.json"))
+    if models.tuning is not None:
+        out.append(models.tuning.model_digest + repr(models.tuning.rates))
+    return out
+
+
+def _animate_best(
+    ctx: PipelineContext, report: TimeReport, cfg: TimeEvaluationConfig, policies: Mapping[str, TrainedPolicy]
+) -> None:
+    """GIFs of the best model-based controller and of RRL on the first trajectory's moving target on the FE in time,
+    at the payload nearest 200 g and the arm's rate (the episode run again and replayed for the backbone)."""
+    from validation.studies.evaluation.in_time.animation import animate_episode
+    from validation.studies.evaluation.in_time.episodes import run_episode
+    from validation.studies.evaluation.in_time.run import plan_episodes
+    from validation.studies.evaluation.registry import CONTROLLERS
+
+    traj, hz = cfg.trajectories[0], cfg.rates(ctx.spec)[0]
+    rows = [
+        r
+        for r in report.rows
+        if (r.task, r.trajectory, r.plant, r.effects, r.control_hz, r.payload_told)
+        == ("moving", traj, "fem_time", "all", hz, True)
+    ]
+    if not rows:
+        return
+    g = min({r.payload_g for r in rows}, key=lambda v: abs(v - 200.0))
+    model_based = [r for r in rows if r.payload_g == g and not CONTROLLERS[r.controller].learned]
+    best = min(model_based, key=lambda r: r.mae_mm if r.mae_mm == r.mae_mm else float("inf"), default=None)
+    names = ([best.controller] if best is not None else []) + ([RRL] if RRL in policies else [])
+    one = dataclasses.replace(
+        cfg, controllers=tuple(names), trajectories=(traj,), payloads=(g / 1e3,), tasks=("moving",),
+        plants=("fem_time",), control_hz=(hz,), effects_budget=False, payload_unknown=False,
+    )  # fmt: skip
+    for ep in plan_episodes(ctx.spec, {n: p for n, p in policies.items() if n in names}, one):
+        ctx.detail(f"animating {ep.controller} on the moving {traj} at {g:g} g")
+        animate_episode(ctx.spec, ep, run_episode(ctx.spec, ep), ctx.figures / f"animation_{ep.controller}.gif")
 
 
 def ladder_variant_stage(
@@ -228,6 +311,7 @@ __all__ = [
     "calibrate_in_time_stage",
     "efficiency_in_time_stage",
     "evaluate_in_time_stage",
+    "tune_stage",
     "ladder_stage",
     "ladder_variant_stage",
     "time_evaluation_config",

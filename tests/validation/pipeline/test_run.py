@@ -9,9 +9,11 @@ import json
 
 import pytest
 
+from controllers.tuning import TUNING_FILE
 from validation.paper import PAYLOADS_G, TARGET_REDUCED_HOLDOUT_MM
 from validation.pipeline import Pipeline, PipelineConfig
 from validation.pipeline.results import PipelineSummary
+from validation.studies.evaluation.registry import CONTROLLER_NAMES, MODEL_BASED
 
 # rewritten by every run, reused or not: the summary, the report and the two figures drawn from the summary
 _PER_RUN = {"summary.json", "report.md", "figures/fig8_learning_curves.png", "figures/sim_to_sim_gap.png"}
@@ -94,11 +96,12 @@ def test_pipeline_end_to_end(quick_run):
     # the evaluation in time: every controller on both plants, on both tasks
     rows = summary.time_evaluation["rows"]
     assert {(r["controller"], r["plant"], r["task"]) for r in rows} == {
-        (c, p, t)
-        for c in ("ik_open_loop", "jacobian_closed_loop", "rrl", "rl")
-        for p in ("fem_static", "fem_time")
-        for t in ("points", "moving")
+        (c, p, t) for c in CONTROLLER_NAMES for p in ("fem_static", "fem_time") for t in ("points", "moving")
     }
+    # the model-based controllers planned on the pipeline's own calibration, and the best one and RRL are animated
+    assert (out / "calibrate" / TUNING_FILE).is_file()
+    best = {f.name for f in (out / "figures").glob("animation_*.gif")}
+    assert "animation_rrl.gif" in best and len(best) == 2, best
 
 
 def test_the_ladder_has_every_training_level_on_both_plants_and_the_gap_in_time(quick_run):
@@ -109,7 +112,7 @@ def test_the_ladder_has_every_training_level_on_both_plants_and_the_gap_in_time(
     trained = {("pcc", False), ("reduced", False), ("reduced_time", False), ("reduced_time", True)}
     assert cells == {
         (lv, rand, p, e) for lv, rand in trained for p in ("rrl", "rl") for e in ("fem_static", "fem_time")
-    } | {(None, False, p, e) for p in ("jacobian_closed_loop", "ik_open_loop") for e in ("fem_static", "fem_time")}
+    } | {(None, False, p, e) for p in MODEL_BASED for e in ("fem_static", "fem_time")}
     assert {r["payload_g"] for r in summary.ladder} == {200.0} and all(r["mae_mm"] > 0 for r in summary.ladder)
     # a gap for every trained policy, trajectory and payload; it is its fem_time cell minus its own level's MAE
     assert {(g["policy"], g["train_level"], g["randomised"], g["trajectory"]) for g in summary.gap_time_mm} == {
@@ -161,6 +164,7 @@ def test_rerun_reuses_every_finished_stage_and_recomputes_nothing(quick_run):
         "evaluate",
         "evaluate_time",
         "calibrate_time",
+        "tune",
         *(f"train {p}-{v}-s0" for p in ("rrl", "rl") for v in ("pcc", "time", "time-rand")),
         *(f"ladder {v}" for v in ("reduced", "pcc", "time", "time_rand")),
         "efficiency_time",
