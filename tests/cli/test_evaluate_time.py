@@ -60,10 +60,13 @@ def one_line_error(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
             ["--controllers", "rl,ik_open_loop,rl"],
             "--controllers: controller 'rl' named more than once; valid controllers: ik_open_loop, ff_pcc",
         ),
-        (["--controllers", ","], "--controllers: ',' is empty; valid controllers: ik_open_loop, ff_pcc, ff_reduced"),
+        (["--controllers", ","], "--controllers ',' is empty; valid controllers: ik_open_loop, ff_pcc, ff_reduced"),
         (["--controllers", "rrl"], "controller 'rrl' needs its policy: pass --policy DIR of an RRL policy"),
         (["--time-budget", "-1"], "argument --time-budget: -1 s must be a finite number > 0 s"),
-        (["--time-budget", "nan"], "argument --time-budget: nan s must be a finite number > 0 s"),
+        (["--time-budget", "nan"], "argument --time-budget: nan is not a finite number [s]"),
+        (["--control-hz", "10,,5"], "--control-hz '10,,5' has an empty item (item 2)"),
+        (["--lap-times", "circle=10,circle=5"], "--lap-times names circle twice"),
+        (["--controllers", "ik_open_loop,"], "--controllers 'ik_open_loop,' has an empty item (item 2)"),
         (["--control-hz", "0"], "--control-hz 0 Hz is outside (0, 100] Hz"),
         (["--control-hz", "10,500"], "--control-hz 500 Hz is outside (0, 100] Hz"),
         (["--control-hz", "ten"], "--control-hz 'ten' must be comma-separated numbers [Hz]"),
@@ -145,10 +148,9 @@ def test_the_controllers_help_describes_every_controller_in_time(capsys, monkeyp
     from validation.studies.evaluation.in_time.controllers import TIME_CONTROLLERS
     from validation.studies.evaluation.registry import CONTROLLERS
 
-    monkeypatch.setenv("COLUMNS", "1000")  # one line per option: no wrap inside a summary
     with pytest.raises(SystemExit) as info:
         main(["evaluate", "--help"])
     assert info.value.code == 0
-    text = capsys.readouterr().out
+    text = " ".join(capsys.readouterr().out.split())  # argparse wraps the help: one space between words
     for name in TIME_CONTROLLERS:
         assert f"{name}: {CONTROLLERS[name].summary}" in text

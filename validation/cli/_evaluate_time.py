@@ -19,6 +19,7 @@ from validation.cli._common import (
     add_executor_options,
     arm_from_args,
     console,
+    list_items,
     parse_list,
     parse_names,
     positive_float,
@@ -210,10 +211,11 @@ def time_config_from_args(args: argparse.Namespace, policy_periods: Iterable[flo
 def parse_controllers(text: str, valid: Sequence[str], flag: str = "--controllers") -> tuple[str, ...]:
     """'a,b' into controller names (at least one), each checked against the registry and `valid`
     (`check_controllers`: an unknown or repeated name is refused in one line listing the valid ones)."""
-    names = tuple(s.strip() for s in text.split(",") if s.strip())
     try:
-        if not names:
-            raise SoftarmInputError(f"{text!r} is empty; valid controllers: {', '.join(valid)}")
+        names = tuple(list_items(text, flag))
+    except SoftarmInputError as exc:
+        raise SoftarmInputError(f"{exc}; valid controllers: {', '.join(valid)}") from None
+    try:
         return check_controllers(names, valid)
     except SoftarmInputError as exc:
         raise SoftarmInputError(f"{flag}: {exc}") from None
@@ -226,12 +228,16 @@ def parse_lap_times(
     one of `defaults` or of `trajectories` (the target files run)."""
     laps = dict(defaults)
     valid = tuple(dict.fromkeys((*laps, *trajectories)))
-    for item in (s.strip() for s in text.split(",") if s.strip()):
+    given: set[str] = set()
+    for item in list_items(text, "--lap-times"):
         name, sep, value = item.partition("=")
         if not sep or name.strip() not in valid:
             raise SoftarmInputError(
                 f"--lap-times {item!r} must be NAME=SECONDS with NAME among {', '.join(valid)}, e.g. circle=10"
             )
+        if name.strip() in given:
+            raise SoftarmInputError(f"--lap-times names {name.strip()} twice; give each trajectory once")
+        given.add(name.strip())
         laps[name.strip()] = parse_list(value, f"--lap-times {name.strip()}", "s")[0]
         if laps[name.strip()] <= 0.0:
             raise SoftarmInputError(f"--lap-times {item}: {value} s must be a finite number > 0 s")
@@ -268,7 +274,7 @@ def run_time(args: argparse.Namespace) -> int:
     out.print(
         f"{len(episodes)} episodes, {sum(e.simulated_s for e in episodes):.0f} s simulated, control at {rates} Hz"
     )
-    trained_on = {name: trained_on(pol) for name, pol in policies.items()}
+    provenance = {name: trained_on(pol) for name, pol in policies.items()}
     t0 = time.perf_counter()
     with out.status("evaluating in time ...") as status:
 
@@ -318,7 +324,7 @@ def run_time(args: argparse.Namespace) -> int:
                 **report.to_dict(),
                 "config": config_dict(config, spec),
                 "speed_sweep": [dataclasses.asdict(r) for r in sweep],
-                "trained_on": trained_on,
+                "trained_on": provenance,
                 "wall_s": wall,
                 "versions": package_versions(),
             },

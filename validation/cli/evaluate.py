@@ -98,8 +98,8 @@ def run(args: argparse.Namespace) -> int:
 
         reduced = ReducedModel.load(args.reduced, spec)
     out = console()
-    trained_on = {name: trained_on(pol) for name, pol in policies.items()}
-    for name, what in trained_on.items():
+    provenance = {name: trained_on(pol) for name, pol in policies.items()}
+    for name, what in provenance.items():
         out.print(
             f"{name}: {policies[name].directory}, trained on {what['level']}"
             + (f" (artifact {what['level_artifact']['sha256'][:16]})" if what["level_artifact"] else "")
@@ -125,7 +125,7 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         write_json(
             args.json,
-            {**report.to_dict(), "trained_on": trained_on, "wall_s": wall, "versions": package_versions()},
+            {**report.to_dict(), "trained_on": provenance, "wall_s": wall, "versions": package_versions()},
         )
     return 0
 

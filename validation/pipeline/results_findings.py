@@ -254,6 +254,15 @@ def ladder_findings(summary: PipelineSummary) -> list[str]:
             f"- Closed loops that beat the IK feedforward ({value_range(ik)}) on the FE in time at every "
             "trajectory and payload: " + (", ".join(names) if names else "none") + "."
         )
+    worst = {k: max(v) for k in groups if k[0] is None and (v := _ladder_mae(rows, k, "fem_time"))}
+    if worst:  # the model-based controllers ranked by their worst case over trajectories and payloads
+        best = min(worst, key=lambda k: worst[k])
+        verdict = "below" if worst[best] < max(timed) else "not below"
+        out.append(
+            f"- The best model-based controller on the FE in time, by its worst case, is {LABELS.get(best[2], best[2])}"
+            f" ({value_range(_ladder_mae(rows, best, 'fem_time'))}): {verdict} the worst case of RRL trained in time "
+            f"({max(timed):.1f} mm)."
+        )
     key = ("reduced_time", False, RRL)
     gaps = [g["gap_mm"] for g in summary.gap_time_mm if (g["train_level"], g["randomised"], g["policy"]) == key]
     transients = list(summary.calibration_time.get("heldout_mae_mm", {}).values())

@@ -14,6 +14,7 @@ from softarm_fem.provenance import write_json
 from validation.cli import main
 from validation.pipeline.report import write_report
 from validation.pipeline.results import EfficiencySummary, MethodEfficiency, PipelineSummary, SeedEfficiency
+from validation.pipeline.results_findings import ladder_findings
 from validation.pipeline.results_page import (
     README_BEGIN,
     README_END,
@@ -216,3 +217,18 @@ def test_the_command_writes_the_page_and_check_finds_a_stale_one(tmp_path, capsy
     assert main(["results", str(path), "--out", str(page), "--check"]) == 1
     assert main(["results", str(tmp_path / "missing.json")]) == 2
     assert "missing.json: no such file" in capsys.readouterr().err
+
+
+def test_the_ladder_findings_rank_the_model_based_controllers_against_rrl_in_time():
+    summary = _summary()  # RRL trained in time: worst 43.0 mm on the FE in time; the PCC IK: 40.0-43.0 mm
+    line = next(s for s in ladder_findings(summary) if "best model-based" in s)
+    assert "the PCC IK open loop (40.0–43.0 mm): not below the worst case of RRL trained in time (43.0 mm)" in line
+    tuned = [
+        {**_ladder(None, False, "ff_integral", p, t, g), "mae_mm": 2.5 + g / 1000}
+        for p in ("fem_static", "fem_time")
+        for t in ("circle", "viviani")
+        for g in PAYLOADS
+    ]
+    summary = dataclasses.replace(summary, ladder=summary.ladder + tuned)
+    line = next(s for s in ladder_findings(summary) if "best model-based" in s)
+    assert "is ff_integral (2.5–2.8 mm): below the worst case of RRL trained in time (43.0 mm)" in line
