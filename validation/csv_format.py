@@ -9,6 +9,7 @@ say which columns they require.
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,6 +29,33 @@ names the right quantity in the wrong unit; each format accepts exactly one unit
 
 INTEGER = ""
 """The "dimension" of a column of integers without a unit (`sample_id`)."""
+INTEGER_MAX = 10**9
+"""The largest value of an INTEGER column (a sample number): beyond it a value is a typo, not an identifier."""
+
+DECIMAL = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?", re.ASCII)
+"""The one number format of files and flags: an optional sign, digits with at most one decimal point, an optional
+exponent; ASCII only (no digit separators such as `1_000`, no other scripts' digits, no `nan` or `inf`)."""
+FORMAT_HINT = "write numbers as 12, -0.5 or 1.5e-3 (ASCII digits, one point, no separators)"
+"""Said with every value refused for its format."""
+DIGITS = re.compile(r"[+-]?[0-9]+", re.ASCII)
+"""An integer: an optional sign and ASCII digits."""
+
+
+def decimal(text: str) -> float:
+    """The number `text` written in the format `DECIMAL` states (surrounding blanks allowed), as a finite float.
+
+    Raises:
+        ValueError: `text` is not in that format, or is too large for a float (say which in the message).
+    """
+    t = text.strip()
+    if not DECIMAL.fullmatch(t):
+        if t.lower().lstrip("+-") in ("nan", "inf", "infinity"):
+            raise ValueError(f"{t} is not a finite number")
+        raise ValueError(f"'{t}' is not a number")
+    value = float(t)
+    if not math.isfinite(value):
+        raise ValueError(f"{t} is too large for a number (above {np.finfo(float).max:.3g})")
+    return value
 
 
 @dataclass(frozen=True, eq=False)  # holds arrays: no generated __eq__
@@ -148,15 +176,28 @@ def _number(cell: str, column: str, dimension: str, where: str) -> float:
     unit = "-" if dimension == INTEGER else column.rpartition("_")[2]
     if not cell:
         raise SoftarmInputError(f"{where}: empty; every value must be a number [{unit}]")
+    if dimension == INTEGER:
+        if not DIGITS.fullmatch(cell):
+            raise SoftarmInputError(f"{where}: '{cell}' is not an integer (ASCII digits, an optional sign)")
+        k = int(cell)
+        if not 0 <= k <= INTEGER_MAX:
+            raise SoftarmInputError(f"{where}: {cell} is outside [0, {INTEGER_MAX:,}]")
+        return k
     try:
-        value = float(cell)
-    except ValueError:
-        raise SoftarmInputError(f"{where}: '{cell}' is not a number [{unit}]") from None
-    if not math.isfinite(value):
-        raise SoftarmInputError(f"{where}: {cell} is not a finite number; every value must be finite [{unit}]")
-    if dimension == INTEGER and not value.is_integer():
-        raise SoftarmInputError(f"{where}: {cell} is not an integer")
-    return value
+        return decimal(cell)
+    except ValueError as exc:
+        hint = "" if DECIMAL.fullmatch(cell) else f"; {FORMAT_HINT}"
+        raise SoftarmInputError(f"{where}: {exc} [{unit}]{hint}") from None
 
 
-__all__ = ["INTEGER", "UNITS", "CsvTable", "cell_location", "read_csv_table"]
+__all__ = [
+    "DECIMAL",
+    "FORMAT_HINT",
+    "INTEGER",
+    "INTEGER_MAX",
+    "UNITS",
+    "CsvTable",
+    "cell_location",
+    "decimal",
+    "read_csv_table",
+]

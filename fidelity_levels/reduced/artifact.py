@@ -85,10 +85,13 @@ def read_metadata(path: str | Path, spec: ArmSpec | None = None) -> dict[str, An
     """The metadata.json of the artifact directory `path`, checked (`check_artifact`; the arm only if `spec`).
 
     Raises:
-        SoftarmInputError: not a reduced-model artifact of this format, edited, or (with `spec`) for another arm.
+        SoftarmInputError: no artifact there, not a reduced-model artifact of this format, edited, or (with `spec`)
+            for another arm.
         DamagedFileError: metadata.json is not valid JSON.
     """
     meta_path = Path(path) / METADATA
+    if not meta_path.is_file():
+        raise SoftarmInputError(f"no reduced-model artifact at {path} (expected {METADATA}; `softarm calibrate`)")
     try:
         meta = json.loads(meta_path.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:

@@ -3,13 +3,16 @@
 It holds the shared artifact header (`softarm_fem.provenance.ARTIFACT_KEYS`: kind "reduced_time", format, arm-spec
 hash and name, `metadata_sha256`), the modal law, the model's structure, the path of the static reduced-model
 artifact and that artifact's own `metadata_sha256` (which covers its weights' SHA-256), package versions and
-whatever the caller adds (the fit report). Loading refuses an artifact made for another arm, an edited one, and one
-whose static artifact is missing or is no longer the one it was calibrated on.
+whatever the caller adds (the fit report). The static artifact's path is recorded relative to this artifact's folder,
+and at load a static artifact with the recorded digest beside it is found too: a calibration folder moved or copied
+whole still loads. Loading refuses an artifact made for another arm, an edited one, and one whose static artifact is
+missing or is no longer the one it was calibrated on.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -75,7 +78,7 @@ def save_artifact(
     cfg = model.config
     meta = {
         **artifact_header(model.spec, REDUCED_TIME_ARTIFACT),
-        "static_artifact": str(static_path),
+        "static_artifact": os.path.relpath(static_path, path.resolve()),  # relative to this artifact's folder
         "static_metadata_sha256": static_meta["metadata_sha256"],
         "form": cfg.form,
         "substeps": cfg.substeps,
@@ -130,14 +133,7 @@ def load_artifact(
             one the model was calibrated on.
     """
     meta = read_metadata(path, spec)
-    static_dir = Path(static_path if static_path is not None else meta["static_artifact"])
-    static_meta = read_static_metadata(static_dir, spec)
-    if static_meta.get("metadata_sha256") != meta["static_metadata_sha256"]:
-        raise SoftarmInputError(
-            f"{Path(path) / METADATA} was calibrated on the static artifact with 'metadata_sha256' "
-            f"{meta['static_metadata_sha256']!r}, but {static_dir} holds {static_meta.get('metadata_sha256')!r}; "
-            f"{REDUCED_TIME_ARTIFACT.remedy} on this static model"
-        )
+    static_dir = _static_dir(Path(path), meta, spec, static_path)
     try:
         law = ModalLaw.from_dict(meta["law"])
         effects = config.effects if config is not None else Effects()
@@ -148,6 +144,39 @@ def load_artifact(
         raise DamagedFileError(f"dynamic reduced-model artifact {path} is incomplete: {exc}") from None
     static = ReducedModel.load(static_dir, spec, map_location)
     return ArtifactParts(static, law.to(map_location), cfg, meta)
+
+
+def _static_dir(path: Path, meta: dict[str, Any], spec: ArmSpec, given: str | Path | None) -> Path:
+    """The static artifact that the dynamic artifact `path` (its metadata `meta`) was calibrated on: `given`, else
+    the recorded path (relative to `path`; an absolute one from an older artifact as it is), else a folder beside
+    `path` holding a static artifact with the recorded digest (a calibration folder moved or copied whole).
+
+    Raises:
+        SoftarmInputError: none of them holds the static artifact with the recorded digest.
+    """
+    want = meta["static_metadata_sha256"]
+    recorded = Path(given) if given is not None else path / str(meta["static_artifact"])  # an absolute one wins
+    beside = [] if given is not None else sorted(p for p in path.resolve().parent.iterdir() if p.is_dir())
+    for candidate in (recorded, *beside):
+        if (candidate / METADATA).is_file() and candidate.resolve() != path.resolve():
+            try:
+                found = read_static_metadata(candidate, spec).get("metadata_sha256")
+            except (SoftarmInputError, DamagedFileError):
+                if candidate is recorded:
+                    raise
+                continue
+            if found == want:
+                return candidate
+    if (recorded / METADATA).is_file():
+        held = read_static_metadata(recorded, spec).get("metadata_sha256")
+        raise SoftarmInputError(
+            f"{path / METADATA} was calibrated on the static artifact with 'metadata_sha256' {want!r}, but "
+            f"{recorded} holds {held!r}; {REDUCED_TIME_ARTIFACT.remedy} on this static model"
+        )
+    raise SoftarmInputError(
+        f"{path / METADATA}: its static reduced-model artifact ('metadata_sha256' {want!r}) is neither at {recorded} "
+        f"nor in a folder beside it; pass the static artifact's folder, or {REDUCED_TIME_ARTIFACT.remedy}"
+    )
 
 
 __all__ = [

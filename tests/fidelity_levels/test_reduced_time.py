@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import shutil
 
 import numpy as np
 import pytest
@@ -308,3 +309,23 @@ def test_a_tiny_calibration_runs_end_to_end_and_beats_the_quasi_static_model():
     # the nominal static map is ~mm off the FE, but the swing after a step is tens of mm: the modes must help
     assert report.heldout_mae[0.1] < report.quasi_static_mae[0.1]
     assert isinstance(model, ReducedTimeModel) and math.isfinite(report.heldout_max)
+
+
+def test_a_calibration_folder_moved_or_copied_whole_still_loads(tmp_path):
+    first = tmp_path / "lab" / "cal"
+    static_dir = STATIC.save(first / "reduced")
+    model = ReducedTimeModel(STATIC, _law(1.1, 1.5, 0.03, modes=2))
+    model.save(first / "reduced_time", static_dir)
+    assert json.loads((first / "reduced_time" / "metadata.json").read_text())["static_artifact"] == "../reduced"
+    moved = tmp_path / "colleague" / "calibration"
+    moved.parent.mkdir()
+    shutil.copytree(first, moved)
+    shutil.rmtree(tmp_path / "lab")
+    assert ReducedTimeModel.load(moved / "reduced_time", SPEC).law.to_dict() == model.law.to_dict()
+    # the static folder renamed: found beside by its digest
+    (moved / "reduced").rename(moved / "static_v1")
+    assert ReducedTimeModel.load(moved / "reduced_time", SPEC).law.to_dict() == model.law.to_dict()
+    # gone: one line naming what is missing
+    shutil.rmtree(moved / "static_v1")
+    with pytest.raises(SoftarmInputError, match="neither at .* nor in a folder beside it"):
+        ReducedTimeModel.load(moved / "reduced_time", SPEC)

@@ -7,7 +7,6 @@ errors through `SoftarmParser`, value checks in a command's body as `SoftarmInpu
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -20,6 +19,7 @@ from rich.table import Table
 from softarm_fem.errors import SoftarmInputError
 from softarm_fem.spec import ArmSpec, default_arm, load_arm
 from validation import paper
+from validation.csv_format import DIGITS, FORMAT_HINT, decimal
 
 PAYLOADS_DEFAULT = ",".join(f"{g:g}" for g in paper.PAYLOADS_G)
 """The `--payloads` default [g]: the paper's test loads."""
@@ -34,11 +34,10 @@ class SoftarmParser(argparse.ArgumentParser):
 
 
 def positive_int(text: str) -> int:
-    """An argparse type: an integer >= 1."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    """An argparse type: an integer >= 1 (ASCII digits; no separators, no exponent)."""
+    if not DIGITS.fullmatch(text.strip()):
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer")
+    value = int(text)
     if value < 1:
         raise argparse.ArgumentTypeError(f"{value} must be an integer >= 1")
     return value
@@ -49,10 +48,10 @@ def positive_float(unit: str) -> Callable[[str], float]:
 
     def parse(text: str) -> float:
         try:
-            value = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{text!r} is not a number [{unit}]") from None
-        if not math.isfinite(value) or value <= 0.0:
+            value = decimal(text)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(f"{exc} [{unit}]") from None
+        if value <= 0.0:
             raise argparse.ArgumentTypeError(f"{text} {unit} must be a finite number > 0 {unit}")
         return value
 
@@ -98,25 +97,44 @@ def parse_vector(text: str, n: int, what: str, unit: str) -> np.ndarray:
     return np.array(values)
 
 
+def list_items(text: str, what: str) -> list[str]:
+    """The items of the comma-separated list `text` (blanks around each removed); an empty item is refused.
+
+    Raises:
+        SoftarmInputError: the list is empty or has an empty item ('10,,5', a trailing comma).
+    """
+    items = [s.strip() for s in text.split(",")]
+    if not any(items):
+        raise SoftarmInputError(f"{what} {text!r} is empty")
+    if not all(items):
+        raise SoftarmInputError(f"{what} {text!r} has an empty item (item {items.index('') + 1}); remove the comma")
+    return items
+
+
 def parse_list(text: str, what: str, unit: str) -> list[float]:
-    """Parse 'a,b,...' into finite floats [unit] (any length >= 1), with an error naming `what`."""
+    """Parse 'a,b,...' into finite floats [unit] (any length >= 1; each a number as `decimal` reads it), with an
+    error naming `what`."""
     try:
-        values = [float(v) for v in text.split(",") if v.strip()]
-    except ValueError:
-        raise SoftarmInputError(f"{what} {text!r} must be comma-separated numbers [{unit}]") from None
-    if not values:
-        raise SoftarmInputError(f"{what} {text!r} is empty; it must be comma-separated numbers [{unit}]")
-    bad = [v for v in values if not math.isfinite(v)]
-    if bad:
-        raise SoftarmInputError(f"{what} {text!r} contains {bad[0]}; every value must be a finite number [{unit}]")
+        items = list_items(text, what)
+    except SoftarmInputError as exc:
+        raise SoftarmInputError(f"{exc}; it must be comma-separated numbers [{unit}]") from None
+    values = []
+    for item in items:
+        try:
+            values.append(decimal(item))
+        except ValueError as exc:
+            raise SoftarmInputError(
+                f"{what} {text!r} must be comma-separated numbers [{unit}]: {exc}; {FORMAT_HINT}"
+            ) from None
     return values
 
 
 def parse_names(text: str, what: str, valid: Sequence[str]) -> tuple[str, ...]:
     """Parse 'a,b' into names, each one of `valid`; at least one."""
-    names = tuple(s.strip() for s in text.split(",") if s.strip())
-    if not names:
-        raise SoftarmInputError(f"{what} {text!r} is empty; choose among {', '.join(valid)}")
+    try:
+        names = tuple(list_items(text, what))
+    except SoftarmInputError as exc:
+        raise SoftarmInputError(f"{exc}; choose among {', '.join(valid)}") from None
     for name in names:
         if name not in valid:
             raise SoftarmInputError(f"{what}: unknown {name!r}; valid: {', '.join(valid)}")
@@ -174,9 +192,12 @@ def tasks_from_args(args: argparse.Namespace) -> tuple[tuple[str, ...], tuple[fl
     from validation.trajectories import TRAJECTORIES, check_trajectory, is_target_file
     from validation.units import GRAM
 
-    files = tuple(dict.fromkeys(s.strip() for s in (args.targets or "").split(",") if s.strip()))
-    if args.targets is not None and not files:
-        raise SoftarmInputError(f"--targets {args.targets!r} is empty; give target files NAME.csv, comma-separated")
+    files: tuple[str, ...] = ()
+    if args.targets is not None:
+        try:
+            files = tuple(dict.fromkeys(list_items(args.targets, "--targets")))
+        except SoftarmInputError as exc:
+            raise SoftarmInputError(f"{exc}; give target files NAME.csv, comma-separated") from None
     for path in files:
         if not is_target_file(path):
             raise SoftarmInputError(f"--targets {path!r} is not a CSV file; a target file's name ends in .csv")

@@ -94,6 +94,27 @@ MALFORMED = {
         3,
         ["column x_mm", "'abc' is not a number [mm]"],
     ),
+    "digit separator": (
+        HEADER + "\n" + ROW.replace("-21.3", "-2_1.3") + "\n",
+        2,
+        ["column x_mm", "'-2_1.3' is not a number [mm]", "no separators"],
+    ),
+    "Arabic-Indic digits": (
+        HEADER + "\n" + ROW.replace("40.2", "\u0664\u0660.2") + "\n",
+        2,
+        ["column y_mm", "is not a number [mm]", "ASCII digits"],
+    ),
+    "overflowing number": (HEADER + "\n" + ROW.replace("40.2", "1e400") + "\n", 2, ["1e400 is too large"]),
+    "sample_id beyond its range": (
+        "sample_id,time_s," + HEADER + "\n" + f"{10**30},0,{ROW}\n",
+        2,
+        ["column sample_id", f"{10**30} is outside [0, 1,000,000,000]"],
+    ),
+    "sample_id not an integer": (
+        "sample_id,time_s," + HEADER + "\n" + f"1.5,0,{ROW}\n",
+        2,
+        ["column sample_id", "'1.5' is not an integer"],
+    ),
     "NaN": (HEADER + "\n" + ROW.replace("40.2", "nan") + "\n", 2, ["column y_mm", "nan is not a finite number"]),
     "negative payload": (
         HEADER + "\n" + ROW.replace(",100,", ",-5,") + "\n",
