@@ -69,7 +69,11 @@ class CsvTable:
 
 
 def read_csv_table(
-    path: str | Path, required: Mapping[str, str], optional: Mapping[str, str] | None = None, what: str = "table"
+    path: str | Path,
+    required: Mapping[str, str],
+    optional: Mapping[str, str] | None = None,
+    what: str = "table",
+    max_rows: int | None = None,
 ) -> CsvTable:
     """Read a comma-separated table whose header names every column with its unit.
 
@@ -81,11 +85,13 @@ def read_csv_table(
         required: columns the file must have, name -> dimension (a key of `UNITS`, or `INTEGER`).
         optional: columns it may have.
         what: what the file holds, for the messages ("measurement file").
+        max_rows: the most data rows the format allows (checked before any value is read); None: no limit.
 
     Raises:
         SoftarmInputError: naming the file, the line, the column and the reason: the file is missing or not text,
             holds no header or no rows, a column is missing, duplicated, unknown or in another unit, a value is not
-            a finite number (or not an integer in an INTEGER column), or a row has the wrong number of values.
+            a finite number (or not an integer in an INTEGER column), a row has the wrong number of values, or the
+            file has more than `max_rows` rows.
     """
     path = Path(path)
     known = {**required, **(optional or {})}
@@ -104,6 +110,10 @@ def read_csv_table(
         )
     if len(rows) == 1:
         raise SoftarmInputError(f"{what} {path} has a header (line {header_line}) but no data rows")
+    if max_rows is not None and len(rows) - 1 > max_rows:
+        raise SoftarmInputError(
+            f"{what} {path} has {len(rows) - 1:,} data rows; at most {max_rows:,} (split it into several files)"
+        )
     data = {c: np.empty(len(rows) - 1, dtype=np.int64 if known[c] == INTEGER else float) for c in names}
     for i, (n, text) in enumerate(rows[1:]):
         cells = text.split(",")

@@ -186,13 +186,18 @@ def representative_targets() -> np.ndarray:
     return np.vstack([circle()[[0]], viv[[0]], viv[[nearest_axis]]])
 
 
+MAX_TARGET_ROWS = 10_000
+"""[-] The most rows a target file may have (each row is a fixed target of the points task)."""
+
+
 def load_targets(path: str | Path) -> np.ndarray:
     """Target points (K, 3) [m] from a CSV file with the header `x_mm,y_mm,z_mm` (any column order; `#` lines are
     comments), one point per row, in the world frame of the arm (docs/measurements.md).
 
     Raises:
         SoftarmInputError: naming the file, the line and the column: the file is missing, empty or has no rows, a
-            column is missing, unknown or in another unit (`x_m`), or a value is not a finite number.
+            column is missing, unknown or in another unit (`x_m`), a value is not a finite number, or the file has
+            more than `MAX_TARGET_ROWS` rows.
     """
-    table = read_csv_table(path, dict.fromkeys(TIP_COLUMNS, "length"), what="target file")
+    table = read_csv_table(path, dict.fromkeys(TIP_COLUMNS, "length"), what="target file", max_rows=MAX_TARGET_ROWS)
     return np.stack([table.columns[name] for name in TIP_COLUMNS], axis=1) * MM

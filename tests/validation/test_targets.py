@@ -144,7 +144,7 @@ def test_a_files_lap_time_is_its_length_at_the_circles_speed(square):
 
 def test_a_file_of_one_point_has_no_lap_time_of_its_own(tmp_path):
     one = write_targets(tmp_path / "one.csv", SQUARE_MM[:1])
-    with pytest.raises(SoftarmInputError, match=r"lap time of '.*one\.csv' 0.0 s must be .* give its lap time"):
+    with pytest.raises(SoftarmInputError, match=r"lap time of '.*one\.csv' 0.0 s is outside .* give its lap time"):
         TimeEvaluationConfig(trajectories=(one,))
     TimeEvaluationConfig(trajectories=(one,), tasks=("points",))  # a fixed target needs no lap
     held = TimeEvaluationConfig(trajectories=(one,), lap_times=((one, 2.0),))

@@ -29,7 +29,7 @@ import numpy as np
 from softarm_fem.errors import SoftarmInputError
 from softarm_fem.provenance import write_atomic
 from softarm_fem.spec import CHAMBERS_PER_SEGMENT, NUM_CHAMBERS, NUM_SEGMENTS, ArmSpec
-from validation.csv_format import INTEGER, CsvTable, cell_location, read_csv_table
+from validation.csv_format import INTEGER, UNITS, CsvTable, cell_location, read_csv_table
 from validation.units import GRAM, KPA, MM, to_g, to_kpa, to_mm
 
 PRESSURE_COLUMNS = tuple(
@@ -44,6 +44,20 @@ REQUIRED_COLUMNS: dict[str, str] = {
 """The columns every measurement file has: name (with its unit) -> dimension."""
 OPTIONAL_COLUMNS: dict[str, str] = {"time_s": "time", "sample_id": INTEGER}
 """Columns a measurement file may have: a step response's time and the id of the series a row belongs to."""
+MAX_ROWS = 100_000
+"""[-] The most rows a measurement file may have (identification solves the FE at every static row)."""
+MAX_SERIES = 1_000
+"""[-] The most step responses (sample_id series) a measurement file may have."""
+MAX_SERIES_TIME = 60.0
+"""[s] The latest `time_s` of a step response (time since the step): identification simulates each series on the FE
+in time up to its last row, so this bounds the work one file asks for (`softarm measure` caps its steps alike)."""
+REACH_FACTOR = 1.5
+"""[-] A measured tip farther from the mount than this many rest lengths of the arm is not a tip of that arm (the
+chambers' elongation at full pressure takes the default arm's PCC tip to 1.17 rest lengths at most)."""
+UNIT_RATIO = 3.0
+"""[-] A file whose median tip distance from the mount is below 1/UNIT_RATIO or above UNIT_RATIO rest lengths is in
+another unit than its header says (over the default arm's PCC workspace, 4096 Sobol pressure sets, the tip is 0.87 to
+1.17 rest lengths from the mount; the nearest wrong units are 10x and 25.4x off: cm and inches)."""
 
 
 # ------------------------------------------------------------------------------------------------ measurements
@@ -135,10 +149,12 @@ def read_measurements(path: str | Path, spec: ArmSpec | None = None) -> Measurem
 
     Raises:
         SoftarmInputError: naming the file, the line, the column and the reason (see `read_csv_table`), and also: a
-            negative payload, a pressure outside the arm's bounds, sample_id without time_s, or times that do not
-            increase within a sample_id.
+            negative payload, a pressure outside the arm's bounds, sample_id without time_s, times that do not
+            increase within a sample_id or lie outside [0, MAX_SERIES_TIME], more than MAX_ROWS rows or MAX_SERIES
+            series, a row or a step response repeated exactly, and (with `spec`) tips in another unit than the
+            header's or beyond the arm's reach.
     """
-    t = read_csv_table(path, REQUIRED_COLUMNS, OPTIONAL_COLUMNS, what="measurement file")
+    t = read_csv_table(path, REQUIRED_COLUMNS, OPTIONAL_COLUMNS, what="measurement file", max_rows=MAX_ROWS)
     c = t.columns
     if "sample_id" in c and "time_s" not in c:
         raise SoftarmInputError(
@@ -155,12 +171,18 @@ def read_measurements(path: str | Path, spec: ArmSpec | None = None) -> Measurem
     pressures = np.stack([c[name] for name in PRESSURE_COLUMNS], axis=1) * KPA
     if spec is not None:
         _check_bounds(t, pressures, spec)
+    if "time_s" in c:
+        _check_times(t, c["time_s"])
     if "sample_id" in c:
         _check_increasing(t, c["time_s"], c["sample_id"])
+    _check_duplicates(t)
+    tips = np.stack([c[name] for name in TIP_COLUMNS], axis=1) * MM
+    if spec is not None:
+        _check_reach(t, tips, spec)
     return Measurements(
         pressures=pressures,
         payloads=c["payload_g"] * GRAM,
-        tips=np.stack([c[name] for name in TIP_COLUMNS], axis=1) * MM,
+        tips=tips,
         times=c.get("time_s"),
         sample_ids=c.get("sample_id"),
         source=str(t.path),
@@ -177,6 +199,75 @@ def _check_bounds(t: CsvTable, pressures: np.ndarray, spec: ArmSpec) -> None:
             f"{cell_location(t.path, t.lines[i], PRESSURE_COLUMNS[k])}: {to_kpa(pressures[i, k]):g} kPa is outside "
             f"[{to_kpa(lower[k]):g}, {to_kpa(upper[k]):g}] kPa (segment {k // 3 + 1}, chamber {k % 3 + 1}), the "
             f"bounds of arm '{spec.name}'"
+        )
+
+
+def _check_times(t: CsvTable, times: np.ndarray) -> None:
+    """Every time in [0, MAX_SERIES_TIME] s (the time since the step); at most MAX_SERIES series."""
+    bad = np.flatnonzero((times < 0.0) | (times > MAX_SERIES_TIME))
+    if len(bad):
+        i = bad[0]
+        raise SoftarmInputError(
+            f"{cell_location(t.path, t.lines[i], 'time_s')}: {times[i]:g} s is outside [0, {MAX_SERIES_TIME:g}] s, "
+            "the time since the step of a step response (identification simulates each response up to its last row)"
+        )
+    if "sample_id" in t.columns and (n := len(np.unique(t.columns["sample_id"]))) > MAX_SERIES:
+        raise SoftarmInputError(
+            f"measurement file {t.path} has {n:,} step responses (sample_id); at most {MAX_SERIES:,}"
+        )
+
+
+def _check_duplicates(t: CsvTable) -> None:
+    """No row repeated exactly (a copy counted twice, perhaps on both sides of the held-out split), and no step
+    response repeated under another sample_id."""
+    names = list(t.columns)
+    table = np.stack([np.asarray(t.columns[n], dtype=float) for n in names], axis=1)
+    _, first, counts = np.unique(table, axis=0, return_index=True, return_counts=True)
+    if (counts > 1).any():
+        row = table[first[counts > 1][0]]
+        lines = t.lines[np.flatnonzero((table == row).all(axis=1))]
+        raise SoftarmInputError(
+            f"{t.path}, line {lines[1]}: repeats line {lines[0]} exactly; remove the copy (a repeated measurement "
+            "differs at least in its noise)"
+        )
+    if "sample_id" not in t.columns:
+        return
+    ids = t.columns["sample_id"]
+    rest = table[:, [k for k, n in enumerate(names) if n != "sample_id"]]
+    seen: dict[bytes, int] = {}
+    for sid in dict.fromkeys(ids.tolist()):
+        rows = np.flatnonzero(ids == sid)
+        key = rest[rows].tobytes()
+        if key in seen:
+            raise SoftarmInputError(
+                f"{t.path}, line {t.lines[rows[0]]}: the step response of sample_id {sid} repeats that of sample_id "
+                f"{seen[key]} exactly; remove the copy"
+            )
+        seen[key] = sid
+
+
+def _check_reach(t: CsvTable, tips: np.ndarray, spec: ArmSpec) -> None:
+    """Tips in the unit the header says and within the arm's reach of its mount."""
+    base = np.asarray(spec.mounting.base_position, dtype=float)
+    d = np.linalg.norm(tips - base, axis=1)
+    length = spec.rest_length
+    median = float(np.median(d))
+    if not length / UNIT_RATIO <= median <= length * UNIT_RATIO:
+        ratio = length / max(median, 1e-300)  # how many mm one written "mm" really is
+        units = {u: f / UNITS["length"]["mm"] for u, f in UNITS["length"].items() if u != "mm"}
+        guess = min(units, key=lambda u: abs(np.log(units[u] / ratio)))
+        raise SoftarmInputError(
+            f"measurement file {t.path}: the median tip is {to_mm(median):.3g} mm from the mount, but arm "
+            f"'{spec.name}' is {to_mm(length):.0f} mm long: x_mm, y_mm, z_mm look like {guess}, not mm; convert "
+            f"them (1 {guess} = {units[guess]:g} mm)"
+        )
+    far = np.flatnonzero(d > REACH_FACTOR * length)
+    if len(far):
+        i = far[0]
+        raise SoftarmInputError(
+            f"{cell_location(t.path, t.lines[i], 'x_mm')}: the tip ({', '.join(f'{v:.4g}' for v in to_mm(tips[i]))}) "
+            f"mm is {to_mm(d[i]):.4g} mm from the mount, beyond the reach of arm '{spec.name}' "
+            f"({REACH_FACTOR:g} x its rest length, {to_mm(REACH_FACTOR * length):.0f} mm)"
         )
 
 

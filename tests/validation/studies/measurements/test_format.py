@@ -115,6 +115,23 @@ MALFORMED = {
         2,
         ["column sample_id", "'1.5' is not an integer"],
     ),
+    "a row repeated": (HEADER + "\n" + ROW + "\n# again\n" + ROW + "\n", 4, ["repeats line 2 exactly"]),
+    "a step response repeated under another id": (
+        "sample_id,time_s," + HEADER + "\n" + "".join(f"{i},{t},{ROW}\n" for i in (1, 2) for t in (0, 0.5)),
+        4,
+        ["the step response of sample_id 2 repeats that of sample_id 1 exactly"],
+    ),
+    "a step response of an hour": (
+        "sample_id,time_s," + HEADER + "\n" + f"1,0,{ROW}\n1,3600,{ROW}\n",
+        3,
+        ["column time_s", "3600 s is outside [0, 60] s"],
+    ),
+    "a negative time": ("time_s," + HEADER + "\n" + f"-1,{ROW}\n", 2, ["column time_s", "-1 s is outside [0, 60] s"]),
+    "a tip beyond reach": (
+        HEADER + "\n" + "".join(ROW.replace("-351.7", z) + "\n" for z in ("-351.7", "-352", "-1e10", "-353")),
+        4,
+        ["column x_mm", "1e+10 mm from the mount, beyond the reach of arm 'default'", "510 mm"],
+    ),
     "NaN": (HEADER + "\n" + ROW.replace("40.2", "nan") + "\n", 2, ["column y_mm", "nan is not a finite number"]),
     "negative payload": (
         HEADER + "\n" + ROW.replace(",100,", ",-5,") + "\n",
@@ -338,3 +355,26 @@ def test_targets_written_by_numpy_round_trip(tmp_path):
     path = Path(tmp_path / "t.csv")
     np.savetxt(path, pts * 1e3, delimiter=",", header="x_mm,y_mm,z_mm", comments="", fmt="%.17g")
     np.testing.assert_allclose(load_targets(path), pts, rtol=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("scale", "unit"), [(1e-3, "m"), (0.1, "cm"), (1e3, "um")], ids=["metres", "centimetres", "micrometres"]
+)
+def test_tips_in_another_unit_than_the_header_are_refused_naming_the_likely_one(scale, unit, tmp_path):
+    rows = [ROW.replace("-351.7", f"{-351.7 + k}") for k in range(5)]  # five distinct tips about 355 mm away
+    scaled = [",".join(c if i < 7 else f"{float(c) * scale:.6g}" for i, c in enumerate(r.split(","))) for r in rows]
+    path = tmp_path / "m.csv"
+    path.write_text(HEADER + "\n" + "\n".join(scaled) + "\n")
+    with pytest.raises(SoftarmInputError, match=f"x_mm, y_mm, z_mm look like {unit}, not mm; convert them"):
+        read_measurements(path, spec=default_arm())
+    assert len(read_measurements(path)) == 5  # without an arm there is no reach to check
+
+
+def test_a_file_beyond_the_row_limit_is_refused_before_its_values_are_read(tmp_path, monkeypatch):
+    from validation.studies.measurements import format as fmt
+
+    monkeypatch.setattr(fmt, "MAX_ROWS", 3)
+    path = tmp_path / "m.csv"
+    path.write_text(HEADER + "\n" + "".join(ROW.replace("-351.7", f"{-351 - k}") + "\n" for k in range(3)) + "x\n")
+    with pytest.raises(SoftarmInputError, match="has 4 data rows; at most 3"):
+        read_measurements(path)  # the fourth row is not a number: the count is checked first

@@ -67,6 +67,9 @@ if TYPE_CHECKING:
 MAX_CONTROL_HZ = 100.0  # [Hz] above it the control period is shorter than the plant's integrator step
 LAP_TIMES: tuple[tuple[str, float], ...] = (("circle", 10.0), ("viviani", 20.0))
 """[s] time of one traversal of each closed curve in the moving task (both are 630 mm long: 63 and 32 mm/s)."""
+MAX_POINTS = 1_000  # [-] targets per trajectory in the points task (the paper's trajectories have 50)
+MAX_EPISODE_S = 600.0  # [s] the longest time budget per fixed target, and the longest lap of a moving target
+MAX_SIMULATED_S = 100_000.0  # [s] the most FE time one evaluation may simulate (the default runs 7,640 s)
 LOOKAHEAD = 100  # [-] control instants of a moving target's reference given past the episode's end (the preview)
 FINE_POINTS = 1000  # [-] points of the polyline a moving target runs along (chord error 0.5 um on the circle)
 DEFAULT_SPEED = closed_polyline_length(trajectory("circle", FINE_POINTS)) / dict(LAP_TIMES)["circle"]
@@ -104,12 +107,14 @@ class TimeEvaluationConfig:
         for hz in self.control_hz or ():
             if not (isinstance(hz, int | float) and math.isfinite(hz) and 0.0 < hz <= MAX_CONTROL_HZ):
                 raise SoftarmInputError(f"control rate {hz!r} Hz is outside (0, {MAX_CONTROL_HZ:g}] Hz")
-        if isinstance(self.points, bool) or not isinstance(self.points, int) or self.points < 1:
-            raise SoftarmInputError(f"points {self.points!r} must be an integer >= 1")
+        if isinstance(self.points, bool) or not isinstance(self.points, int) or not 1 <= self.points <= MAX_POINTS:
+            raise SoftarmInputError(f"points {self.points!r} must be an integer in [1, {MAX_POINTS}]")
         for name, unit in (("budget", "s"), ("settle_window", "s"), ("step_size", "s")):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0.0):
                 raise SoftarmInputError(f"{name} {v!r} {unit} must be a finite number > 0 {unit}")
+        if self.budget > MAX_EPISODE_S:
+            raise SoftarmInputError(f"time budget {self.budget:g} s per target is outside (0, {MAX_EPISODE_S:g}] s")
         _ = self.resolved  # every trajectory checked (each target file read) on construction, and kept
         if "moving" in self.tasks:
             for t in self.trajectories:
@@ -154,8 +159,8 @@ class TimeEvaluationConfig:
         if name not in laps and traj is not None and traj.from_file:
             lap = closed_polyline_length(traj.points) / DEFAULT_SPEED
             how = f" (its closed path at {DEFAULT_SPEED * 1e3:.1f} mm/s; give its lap time in lap_times)"
-        if not (isinstance(lap, int | float) and math.isfinite(lap) and lap > 0.0):
-            raise SoftarmInputError(f"lap time of '{name}' {lap!r} s must be a finite number > 0 s{how}")
+        if not (isinstance(lap, int | float) and math.isfinite(lap) and 0.0 < lap <= MAX_EPISODE_S):
+            raise SoftarmInputError(f"lap time of '{name}' {lap!r} s is outside (0, {MAX_EPISODE_S:g}] s{how}")
         return float(lap)
 
 
@@ -345,7 +350,14 @@ def plan_episodes(spec: ArmSpec, policies: Mapping[str, TrainedPolicy], config: 
                     start=starts.moving(c, targets[0], ik[0], m if told else 0.0), seed=sensor_seed,
                     lookahead=lookahead, payload_told=told,
                 )  # fmt: skip
-    return list(episodes.values())
+    out = list(episodes.values())
+    simulated = sum(e.simulated_s for e in out)
+    if simulated > MAX_SIMULATED_S:
+        raise SoftarmInputError(
+            f"this evaluation would simulate {simulated:,.0f} s of the FE in {len(out):,} episodes; at most "
+            f"{MAX_SIMULATED_S:,.0f} s: fewer points, payloads, rates or controllers, or a shorter budget or lap"
+        )
+    return out
 
 
 def evaluate_in_time(
@@ -405,6 +417,9 @@ __all__ = [
     "DEFAULT_SPEED",
     "LAP_TIMES",
     "MAX_CONTROL_HZ",
+    "MAX_EPISODE_S",
+    "MAX_POINTS",
+    "MAX_SIMULATED_S",
     "TimeEvaluationConfig",
     "config_dict",
     "controllers_to_run",

@@ -169,7 +169,10 @@ def test_moving_targets_run_along_the_trajectory_uniformly():
         ({"controllers": ("rrl", "rrl")}, "controller 'rrl' named more than once; valid controllers: ik_open_loop"),
         ({"plants": ("fem",)}, "unknown plant 'fem'; valid: fem_static, fem_time"),
         ({"payloads": (9.0,)}, "payload 9000 g is outside [0, 5000] g"),
-        ({"lap_times": (("circle", 0.0),)}, "lap time of 'circle' 0.0 s must be a finite number > 0 s"),
+        ({"lap_times": (("circle", 0.0),)}, "lap time of 'circle' 0.0 s is outside (0, 600] s"),
+        ({"lap_times": (("circle", 1e300),)}, "lap time of 'circle' 1e+300 s is outside (0, 600] s"),
+        ({"budget": 1e6}, "time budget 1e+06 s per target is outside (0, 600] s"),
+        ({"points": 100_000_000}, "points 100000000 must be an integer in [1, 1000]"),
         ({"budget_trajectories": ("square",)}, "unknown trajectory 'square'; valid trajectories: circle, viviani"),
     ],
 )
@@ -177,6 +180,12 @@ def test_bad_configs_say_what_and_where(change, message):
     with pytest.raises(SoftarmInputError) as info:
         dataclasses.replace(TINY, **change)
     assert message in str(info.value)
+
+
+def test_plan_refuses_an_evaluation_beyond_its_simulated_time_before_any_work():
+    big = dataclasses.replace(TINY, points=1000, budget=600.0, tasks=("points",))
+    with pytest.raises(SoftarmInputError, match=r"would simulate [0-9,]+ s of the FE in [0-9,]+ episodes; at most"):
+        plan_episodes(SPEC, {}, big)
 
 
 def test_plan_refuses_what_it_cannot_run():
