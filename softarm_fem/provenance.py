@@ -14,6 +14,7 @@ import hashlib
 import json
 import os
 import platform
+import re
 import secrets
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
@@ -127,6 +128,41 @@ def sha256_files(paths: Iterable[str | Path]) -> str:
 def json_digest(obj: Any) -> str:
     """SHA-256 of the canonical JSON of `obj` (sorted keys, no whitespace): a hash of what a metadata file says."""
     return sha256_bytes(json.dumps(obj, sort_keys=True, separators=(",", ":"), default=json_default).encode())
+
+
+SHA256_HEX = re.compile(r"[0-9a-f]{64}")
+"""A SHA-256 as the artifacts record it: 64 lowercase hex digits."""
+
+
+def check_sha256(value: object, what: str, where: Path | str) -> str:
+    """`value` if it is a recorded SHA-256 (`SHA256_HEX`); a missing or null hash is damage, never "skip the check".
+
+    Raises:
+        DamagedFileError: naming `where` and `what`.
+    """
+    if not (isinstance(value, str) and SHA256_HEX.fullmatch(value)):
+        raise DamagedFileError(f"{where} records no valid SHA-256 of {what} ({value!r}): it is damaged or was edited")
+    return value
+
+
+def check_finite_tensors(state: Any, path: Path | str) -> None:
+    """Every tensor in the (nested) checkpoint `state` finite: weights with NaN or infinities are damage.
+
+    Raises:
+        DamagedFileError: naming `path` and the first offending entry.
+    """
+    import torch
+
+    stack: list[tuple[str, Any]] = [("", state)]
+    while stack:
+        key, item = stack.pop()
+        if isinstance(item, torch.Tensor):
+            if item.is_floating_point() and not bool(torch.isfinite(item).all()):
+                raise DamagedFileError(f"checkpoint {path}: {key or 'a tensor'} holds NaN or infinite values")
+        elif isinstance(item, dict):
+            stack += [(f"{key}.{k}" if key else str(k), v) for k, v in item.items()]
+        elif isinstance(item, list | tuple):
+            stack += [(f"{key}[{i}]", v) for i, v in enumerate(item)]
 
 
 def load_tensors(path: str | Path, expected_sha256: str | None = None, map_location: Any = "cpu") -> Any:

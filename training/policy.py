@@ -25,6 +25,7 @@ the sim-to-sim gap on ``fem``) uses exactly the training MDP::
 from __future__ import annotations
 
 import json
+import re
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
@@ -34,7 +35,14 @@ import torch
 from tensordict import TensorDict
 
 from softarm_fem.errors import DamagedFileError, SoftarmInputError
-from softarm_fem.provenance import ArtifactKind, check_artifact, load_tensors, sha256_file
+from softarm_fem.provenance import (
+    ArtifactKind,
+    check_artifact,
+    check_finite_tensors,
+    check_sha256,
+    load_tensors,
+    sha256_file,
+)
 from training.config import TrainConfig, config_from_dict, to_rsl_rl_dict
 from training.evaluation import RolloutResult, rollout
 from training.mdp import ACTION_DIM, OBS_DIM, ReachMDP, Tasks, TipMap, TorchPrior, TorchTipMap, torch_plant
@@ -188,26 +196,54 @@ def load_policy(directory: str | Path, spec: ArmSpec, device: str = "cpu") -> Tr
     meta_path = directory / "policy.json"
     if not meta_path.is_file():
         raise SoftarmInputError(f"{meta_path} not found: {directory} is not a finished softarm training run")
-    try:
-        meta = json.loads(meta_path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise DamagedFileError(f"{meta_path} is not valid JSON ({exc})") from None
+    meta = _read_json(meta_path)
     check_arm(meta, spec, directory)
-    config_path = directory / "config.json"
-    if not config_path.is_file() or sha256_file(config_path) != meta["sha256"].get("config.json"):
+    hashes, checkpoint = meta.get("sha256"), meta.get("checkpoint")
+    if not isinstance(hashes, dict):
+        raise DamagedFileError(f"{meta_path} records no SHA-256 table ('sha256': {hashes!r}): it is damaged")
+    # the checkpoint is a file of this directory: a name, never a path that leads out of it
+    if not (isinstance(checkpoint, str) and CHECKPOINT_NAME.fullmatch(checkpoint)):
         raise DamagedFileError(
-            f"{config_path} is missing or does not match the SHA-256 recorded in policy.json: it was changed"
+            f"{meta_path}: checkpoint {checkpoint!r} is not a checkpoint file name of this directory (model_*.pt)"
         )
-    cfg = config_from_dict(json.loads(config_path.read_text())["train_config"])
-    actor = build_actor(cfg, device)
-    checkpoint = meta["checkpoint"]
-    # tensors only (a checkpoint with pickled objects is refused, not run), and the bytes written by training
-    state = load_tensors(directory / checkpoint, meta["sha256"][checkpoint], map_location=device)
+    config_path = directory / "config.json"
+    want = {name: check_sha256(hashes.get(name), name, meta_path) for name in ("config.json", checkpoint, ONNX_FILE)}
+    for name in ("config.json", ONNX_FILE):  # the ONNX file is the one people deploy: checked as the weights are
+        if not (directory / name).is_file() or sha256_file(directory / name) != want[name]:
+            raise DamagedFileError(
+                f"{directory / name} is missing or does not match the SHA-256 recorded in policy.json: it was changed"
+            )
     try:
-        actor.load_state_dict(state["actor_state_dict"])
+        cfg = config_from_dict(_read_json(config_path)["train_config"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise DamagedFileError(f"{config_path} is incomplete or mistyped ({type(exc).__name__}: {exc})") from None
+    actor = build_actor(cfg, device)
+    # tensors only (a checkpoint with pickled objects is refused, not run), and the bytes written by training
+    state = load_tensors(directory / checkpoint, want[checkpoint], map_location=device)
+    try:
+        actor_state = state["actor_state_dict"]
+        check_finite_tensors(actor_state, directory / checkpoint)
+        actor.load_state_dict(actor_state)
     except (KeyError, TypeError, RuntimeError) as exc:
         raise SoftarmInputError(f"{directory / checkpoint} does not hold this policy's actor ({exc})") from exc
     return TrainedPolicy(directory, cfg, meta, actor)
+
+
+CHECKPOINT_NAME = re.compile(r"model_[A-Za-z0-9_]+\.pt", re.ASCII)
+"""A checkpoint's file name as training writes it (model_final.pt, model_latest.pt, model_120.pt)."""
+ONNX_FILE = "policy.onnx"
+
+
+def _read_json(path: Path) -> Any:
+    """The JSON of `path`.
+
+    Raises:
+        DamagedFileError: not JSON, not UTF-8, or nested too deeply to read.
+    """
+    try:
+        return json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as exc:
+        raise DamagedFileError(f"{path} is not valid JSON ({type(exc).__name__}: {exc})") from None
 
 
 def export_onnx(actor: torch.nn.Module, path: str | Path, obs_dim: int = OBS_DIM) -> Path:

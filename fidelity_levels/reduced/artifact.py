@@ -20,6 +20,8 @@ from softarm_fem.provenance import (
     ArtifactKind,
     artifact_header,
     check_artifact,
+    check_finite_tensors,
+    check_sha256,
     load_tensors,
     package_versions,
     save_tensors,
@@ -117,13 +119,10 @@ def load_artifact(
     if not meta_path.is_file() or not weights_path.is_file():
         raise SoftarmInputError(f"no reduced-model artifact at {path} (expected {METADATA} and {WEIGHTS})")
     meta = read_metadata(path, spec)
-    weights_sha256 = meta.get("weights_sha256")
-    if not isinstance(weights_sha256, str):
-        raise DamagedFileError(
-            f"reduced-model artifact {path} is corrupted: {METADATA} records no SHA-256 of {WEIGHTS}"
-        )
+    weights_sha256 = check_sha256(meta.get("weights_sha256"), WEIGHTS, meta_path)
     # tensors only, and the bytes recorded in the metadata (a damaged or edited weights file is refused)
     state = load_tensors(weights_path, weights_sha256, map_location=map_location)
+    check_finite_tensors(state, weights_path)
     try:
         config_dict = dict(meta["config"])
         config_dict["hidden"] = tuple(config_dict["hidden"])

@@ -255,3 +255,59 @@ def test_an_edited_policy_record_or_config_is_refused(policy_dir, tmp_path, caps
     config["train_config"]["env"]["action_scale"] *= 2
     (edited / "config.json").write_text(json.dumps(config))
     assert "config.json is missing or does not match the SHA-256" in one_line_error(_evaluate(edited), capsys)
+
+
+def _rewritten(policy_dir: Path, tmp_path: Path, name: str, change) -> Path:
+    """A copy of the policy directory whose policy.json is changed by `change(meta)` and given a fresh digest (a
+    record written wrong, not one damaged in transit: the digest cannot catch it, the field checks must)."""
+    import shutil
+
+    from softarm_fem.provenance import with_digest
+
+    out = tmp_path / name
+    shutil.copytree(policy_dir, out)
+    meta = json.loads((out / "policy.json").read_text())
+    change(meta)
+    (out / "policy.json").write_text(json.dumps(with_digest({k: v for k, v in meta.items() if k != "metadata_sha256"})))
+    return out
+
+
+@pytest.mark.parametrize(
+    ("name", "change", "expected"),
+    [
+        ("null-hash", lambda m: m["sha256"].update({m["checkpoint"]: None}), "records no valid SHA-256 of model_"),
+        ("no-hashes", lambda m: m.update(sha256=None), "records no SHA-256 table"),
+        ("outside", lambda m: m.update(checkpoint="../../x.pt"), "checkpoint '../../x.pt' is not a checkpoint file"),
+        ("absolute", lambda m: m.update(checkpoint="/etc/passwd"), "checkpoint '/etc/passwd' is not a checkpoint"),
+    ],
+)
+def test_a_policy_record_written_wrong_is_refused_naming_the_field(
+    policy_dir, tmp_path, capsys, name, change, expected
+):
+    assert expected in one_line_error(_evaluate(_rewritten(policy_dir, tmp_path, name, change)), capsys)
+
+
+def test_the_deployed_onnx_file_is_checked_against_its_hash(policy_dir, tmp_path, capsys):
+    import shutil
+
+    bad = tmp_path / "onnx"
+    shutil.copytree(policy_dir, bad)
+    (bad / "policy.onnx").write_bytes(b"garbage")
+    assert "policy.onnx is missing or does not match the SHA-256" in one_line_error(_evaluate(bad), capsys)
+
+
+def test_nan_weights_are_refused_at_load_though_their_hash_matches(policy_dir, tmp_path, capsys):
+    import torch
+
+    from softarm_fem.provenance import load_tensors, sha256_file
+
+    bad = _rewritten(policy_dir, tmp_path, "nan", lambda m: None)
+    meta = json.loads((bad / "policy.json").read_text())
+    state = load_tensors(bad / meta["checkpoint"])
+    first = next(iter(state["actor_state_dict"]))
+    state["actor_state_dict"][first] = torch.full_like(state["actor_state_dict"][first], float("nan"))
+    torch.save(state, bad / meta["checkpoint"])
+    recorded = _rewritten(
+        bad, tmp_path, "nan2", lambda m: m["sha256"].update({m["checkpoint"]: sha256_file(bad / m["checkpoint"])})
+    )
+    assert f"{first} holds NaN or infinite values" in one_line_error(_evaluate(recorded), capsys)

@@ -211,6 +211,26 @@ def test_damaged_weights_are_refused(artifact, tmp_path):
             ReducedModel.load(path, SPEC)
 
 
+def test_nan_weights_with_a_matching_hash_are_refused_at_load(artifact, tmp_path):
+    from softarm_fem.provenance import load_tensors, sha256_file, with_digest
+
+    path = _copy(artifact[1], tmp_path)
+    weights = path / "weights.pt"
+    state = load_tensors(weights)
+    key = next(k for k, v in state.items() if v.is_floating_point())
+    state[key] = torch.full_like(state[key], float("nan"))
+    torch.save(state, weights)
+    meta = json.loads((path / "metadata.json").read_text())
+    meta["weights_sha256"] = sha256_file(weights)  # written wrong, not damaged: the hash matches
+    (path / "metadata.json").write_text(json.dumps(with_digest(meta)))
+    with pytest.raises(ValueError, match=f"{weights}: {key} holds NaN or infinite values"):
+        ReducedModel.load(path, SPEC)
+    meta["weights_sha256"] = None
+    (path / "metadata.json").write_text(json.dumps(with_digest(meta)))
+    with pytest.raises(ValueError, match="records no valid SHA-256 of weights.pt"):
+        ReducedModel.load(path, SPEC)
+
+
 def test_an_edited_metadata_file_is_refused(artifact, tmp_path):
     path = _copy(artifact[1], tmp_path)
     meta_path = path / "metadata.json"
