@@ -179,9 +179,10 @@ class SweepDataset:
                     for name in RESULT_FIELDS:
                         parts[name].append(f[name])
             except Exception as exc:  # a damaged chunk is reported, not papered over
-                raise ValueError(
-                    f"chunk file {self.chunk_path(k)} cannot be read ({exc}); delete it to re-solve"
-                ) from exc
+                raise DamagedFileError(
+                    f"chunk file {self.chunk_path(k)} cannot be read ({type(exc).__name__}: {exc}); delete it to "
+                    "re-solve"
+                ) from None
         cat = {name: np.concatenate(v) if v else np.zeros((0,)) for name, v in parts.items()}
         tip = cat["tip"].reshape(-1, 3)
         return SweepResult(

@@ -311,3 +311,15 @@ def test_nan_weights_are_refused_at_load_though_their_hash_matches(policy_dir, t
         bad, tmp_path, "nan2", lambda m: m["sha256"].update({m["checkpoint"]: sha256_file(bad / m["checkpoint"])})
     )
     assert f"{first} holds NaN or infinite values" in one_line_error(_evaluate(recorded), capsys)
+
+
+def test_target_files_whose_figures_would_share_a_name_are_refused(tmp_path, capsys):
+    for folder in ("a", "b"):
+        (tmp_path / folder).mkdir()
+        (tmp_path / folder / "square.csv").write_text("x_mm,y_mm,z_mm\n40,40,-360\n-40,40,-360\n")
+    (tmp_path / "circle.csv").write_text("x_mm,y_mm,z_mm\n40,40,-360\n")
+    a, b, c = (str(tmp_path / n) for n in ("a/square.csv", "b/square.csv", "circle.csv"))
+    line = one_line_error(["validate", "--levels", "pcc", "--targets", f"{a},{b}"], capsys)
+    assert f"--targets {b!r} and {a!r} are both named 'square'" in line and "rename one" in line
+    line = one_line_error(["validate", "--levels", "pcc", "--targets", c], capsys)
+    assert f"--targets {c!r} and 'circle' are both named 'circle'" in line

@@ -196,6 +196,18 @@ def test_finished_dataset_is_never_rewritten(tmp_path):
     _assert_same(first, again)
 
 
+def test_a_damaged_chunk_is_one_line_naming_the_file_and_the_remedy(tmp_path):
+    from softarm_fem.errors import DamagedFileError
+
+    root = tmp_path / "ds"
+    _sweep(root)
+    chunk = sorted((root / "chunks").glob("chunk_*.npz"))[1]
+    chunk.write_bytes(chunk.read_bytes()[:100])
+    with pytest.raises(DamagedFileError, match=f"chunk file {chunk} cannot be read .*; delete it to re-solve") as info:
+        _sweep(root)
+    assert "\n" not in str(info.value)
+
+
 def test_mismatched_manifest_is_refused(tmp_path):
     root = tmp_path / "ds"
     _sweep(root)

@@ -189,7 +189,7 @@ def add_task_options(parser: argparse.ArgumentParser) -> None:
 def tasks_from_args(args: argparse.Namespace) -> tuple[tuple[str, ...], tuple[float, ...]]:
     """(trajectory names, payloads [kg]) of `add_task_options`, each checked (every target file read) before any
     work: the built-in curves of `--trajectories`, then the files of `--targets`."""
-    from validation.trajectories import TRAJECTORIES, check_trajectory, is_target_file
+    from validation.trajectories import TRAJECTORIES, check_trajectory, is_target_file, trajectory_stem
     from validation.units import GRAM
 
     files: tuple[str, ...] = ()
@@ -204,6 +204,14 @@ def tasks_from_args(args: argparse.Namespace) -> tuple[tuple[str, ...], tuple[fl
         check_trajectory(path)
     names = parse_names(args.trajectories, "--trajectories", (*TRAJECTORIES, "none"))
     builtins = tuple(name for name in names if name != "none")
+    stems: dict[str, str] = {name: name for name in builtins}
+    for path in files:  # a figure and a table row are named by the stem: two of one name would overwrite each other
+        other = stems.setdefault(trajectory_stem(path), path)
+        if other != path:
+            raise SoftarmInputError(
+                f"--targets {path!r} and {other!r} are both named {trajectory_stem(path)!r} in figure names and "
+                "tables (one would overwrite the other's figure); rename one of them"
+            )
     if not builtins and not files:
         raise SoftarmInputError("--trajectories none leaves nothing to run; give target files with --targets CSV")
     return (*builtins, *files), tuple(g * GRAM for g in parse_list(args.payloads, "--payloads", "g"))
