@@ -255,6 +255,11 @@ class ArmSpec:
                 raise SoftarmInputError(
                     f"pressure_min[{k}] = {lo / 1e3:g} kPa exceeds pressure_max[{k}] = {hi / 1e3:g} kPa"
                 )
+            if lo == hi:
+                raise SoftarmInputError(
+                    f"pressure_min[{k}] = pressure_max[{k}] = {lo / 1e3:g} kPa: chamber {k + 1}'s pressure range has "
+                    "zero width (nothing could command it); give pressure_max above pressure_min"
+                )
 
     # ----------------------------------------------------------------------------------------------------------
     @property

@@ -83,8 +83,17 @@ def add_json_option(parser: argparse.ArgumentParser) -> None:
 
 
 def arm_from_args(args: argparse.Namespace) -> ArmSpec:
-    """The arm named by `--arm`, or the default arm."""
-    return load_arm(args.arm) if getattr(args, "arm", None) else default_arm()
+    """The arm named by `--arm` (refused if its chambers cannot move it: `check_actuation`), or the default arm."""
+    if not getattr(args, "arm", None):
+        return default_arm()
+    from fidelity_levels.pcc import check_actuation
+
+    spec = load_arm(args.arm)
+    try:
+        check_actuation(spec)  # an arm its chambers cannot move is refused before any work
+    except SoftarmInputError as exc:
+        raise SoftarmInputError(f"{args.arm}: {exc}") from None
+    return spec
 
 
 def parse_vector(text: str, n: int, what: str, unit: str) -> np.ndarray:
