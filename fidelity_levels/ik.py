@@ -150,11 +150,18 @@ class StartTable:
         with torch.no_grad():
             zero = torch.zeros(settings.table_size, dtype=lower.dtype, device=lower.device)
             tips = tip_fn(lower + self.x * (upper - lower), zero)
-        self.tree = cKDTree(tips.detach().cpu().double().numpy())
+        table = tips.detach().cpu().double().numpy()
+        self.tree = cKDTree(table)
+        span = np.ptp(table, axis=0).max()
+        self._box = (table.min(axis=0) - span, table.max(axis=0) + span)
 
     def nearest(self, targets: torch.Tensor, k: int) -> list[torch.Tensor]:
-        """The unit-box coordinates of the k nearest table tips of each target: k tensors of shape (B, 6)."""
-        _, idx = self.tree.query(targets.detach().cpu().double().numpy(), k=k)
+        """The unit-box coordinates of the k nearest table tips of each target: k tensors of shape (B, 6).
+
+        A target far outside the table's extent is searched from its nearest point on a box one extent around the
+        table (beyond it the nearest tips no longer change much, and a distance of 1e160 m would overflow)."""
+        query = np.clip(targets.detach().cpu().double().numpy(), *self._box)
+        _, idx = self.tree.query(query, k=k)
         idx = torch.as_tensor(np.asarray(idx).reshape(len(targets), k), device=targets.device)
         x = self.x.to(device=targets.device, dtype=targets.dtype)
         return [x[idx[:, j]] for j in range(k)]

@@ -120,4 +120,3 @@ def check_actuation(spec: ArmSpec) -> None:
             f"tip by {moved[k] * 1e3:.3g} mm (at least {MIN_ACTUATION * 1e3:g} mm); the chambers are too weak for the "
             "arm's stiffness (shear modulus, radii) or their pressure ranges too narrow"
         )
-

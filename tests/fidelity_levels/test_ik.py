@@ -98,3 +98,15 @@ def test_a_variant_of_the_settings_in_use_is_checked_too():
         dataclasses.replace(ANCHOR, tolerance=-1e-4)
     with pytest.raises(SoftarmInputError, match=r"^IKSettings.starts = \(\) gives no start and neither does the table"):
         dataclasses.replace(ANCHOR, starts=())
+
+
+def test_a_target_absurdly_far_away_gets_the_bounded_closest_tip_not_a_crash():
+    pcc = PCCModel(default_arm())
+    far = np.array([[1e157, 0.0, -0.3], [0.0, -1e157, 0.0]])  # squared distances overflow a float
+    result = pcc.inverse(far, np.zeros(2))
+    lower, upper = default_arm().pressure_bounds
+    assert np.isfinite(result.pressures).all()
+    assert (result.pressures >= lower).all() and (result.pressures <= upper).all()
+    # the closest tip leans toward the target: +x for the first, -y for the second
+    tips = pcc.tip_position(result.pressures, np.zeros(2))
+    assert tips[0, 0] > 0.1 and tips[1, 1] < -0.1
