@@ -17,7 +17,7 @@ from validation.studies.measurements.format import write_measurements
 
 REPORT_KEYS = {
     "parameters", "residual_rms_mm", "heldout_rms_mm", "heldout_by_payload", "identifiable", "unidentifiable",
-    "singular_values", "fe_solves", "wall_s", "series",
+    "singular_values", "fe_solves", "wall_s", "series", "residual_verdict",
 }  # fmt: skip
 
 
@@ -51,6 +51,23 @@ def test_identify_writes_the_arm_the_report_and_the_figure(data_csv, tmp_path, c
     assert "std error" in printed and "2 of 2 parameters identified" in printed
 
 
+def test_a_fit_that_does_not_explain_its_data_exits_1_and_says_why(data_csv, tmp_path, capsys):
+    """The same tips 60 mm off in x (another frame: in reach, so the file is read): no tip mass explains them."""
+    lines = data_csv.read_text().splitlines()
+    header = next(line for line in lines if not line.startswith("#")).split(",")
+    k = header.index("x_mm")
+    shifted = [line if line.startswith("#") or line == lines[lines.index(",".join(header))] else
+               ",".join(f"{float(c) + 60:.6g}" if i == k else c for i, c in enumerate(line.split(",")))
+               for line in lines]  # fmt: skip
+    moved = tmp_path / "moved.csv"
+    moved.write_text("\n".join(shifted) + "\n")
+    argv = ["identify", "--data", str(moved), "--out", str(tmp_path / "out"), "--parameters", "tip_mass"]
+    assert main([*argv, "--holdout", "0.25", "--workers", "1", "--noise-mm", "0.1"]) == 1
+    printed = " ".join(capsys.readouterr().out.split())
+    assert "the model does not explain these measurements" in printed and "--accept-residual accepts it" in printed
+    assert "NOT A RESULT TO TRUST" in (tmp_path / "out" / "identified_arm.toml").read_text()
+
+
 def _one_line_error(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
     capsys.readouterr()
     with pytest.raises(SystemExit) as info:
@@ -70,7 +87,7 @@ def _one_line_error(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
         (["--holdout", "0.95"], "--holdout 0.95 must be in (0, 0.9]"),
         (["--holdout", "nan"], "--holdout nan must be in (0, 0.9]"),
         (["--loss", "l1"], "argument --loss: invalid choice: 'l1'"),
-        (["--noise-mm", "-1"], "--noise-mm -1 must be a finite number > 0 mm"),
+        (["--noise-mm", "-1"], "argument --noise-mm: -1 mm must be a finite number > 0 mm"),
         (["--workers", "0"], "argument --workers: 0 must be an integer >= 1"),
     ],
 )

@@ -8,12 +8,19 @@ and the arm file says so); 2 for a bad flag or a bad file.
 from __future__ import annotations
 
 import argparse
-import math
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from softarm_fem.errors import SoftarmInputError
-from validation.cli._common import add_arm_option, add_executor_options, add_json_option, arm_from_args, console, table
+from validation.cli._common import (
+    add_arm_option,
+    add_executor_options,
+    add_json_option,
+    arm_from_args,
+    console,
+    positive_float,
+    table,
+)
 
 if TYPE_CHECKING:
     from rich.console import Console
@@ -55,10 +62,16 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )
     p.add_argument(
         "--noise-mm",
-        type=float,
+        type=positive_float("mm"),
         default=None,
         help="measurement noise per coordinate [mm] (default: the arm's sensing.noise); sets the robust loss's scale "
         "and the identifiability screen before the fit",
+    )
+    p.add_argument(
+        "--accept-residual",
+        action="store_true",
+        help="exit 0 even when the fit's RMS residual exceeds 10 times the noise (by default that exits 1: the "
+        "model does not explain the measurements)",
     )
     add_executor_options(p)
     add_arm_option(p)
@@ -82,8 +95,6 @@ def run(args: argparse.Namespace) -> int:
     parameters = None if args.parameters is None else resolve_parameters(args.parameters)
     if not (0.0 < args.holdout <= MAX_HOLDOUT):
         raise SoftarmInputError(f"--holdout {args.holdout:g} must be in (0, {MAX_HOLDOUT:g}]")
-    if args.noise_mm is not None and not (math.isfinite(args.noise_mm) and args.noise_mm > 0.0):
-        raise SoftarmInputError(f"--noise-mm {args.noise_mm:g} must be a finite number > 0 mm")
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise SoftarmInputError(f"--out {out} is a file; give a folder for {ARM_FILE}, {REPORT_FILE}, {FIGURE_FILE}")
@@ -113,6 +124,11 @@ def run(args: argparse.Namespace) -> int:
         write_json(args.json, result.to_json())
     print_report(result, term)
     term.print(f"wrote {paths['arm']}, {paths['report']}, {paths['figure']}", soft_wrap=True)
+    if result.residual_verdict is not None:
+        accepted = "; accepted (--accept-residual)" if args.accept_residual else "; --accept-residual accepts it"
+        term.print(f"identify: {result.residual_verdict}{accepted}", soft_wrap=True)
+        if not args.accept_residual:
+            return 1
     return 0 if result.converged else 1  # a fit that stopped at its evaluation limit is not a result to trust
 
 

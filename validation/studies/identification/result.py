@@ -3,6 +3,7 @@ its start value, the residuals on the fit and the held-out split, and the identi
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -84,6 +85,11 @@ class SeriesFit:
         }
 
 
+RESIDUAL_MULTIPLE = 10.0
+"""[-] A fit whose RMS residual per coordinate exceeds this many times the noise is not a result: pure noise of std
+sigma gives sigma, and a model that explains the data leaves a few sigma at most."""
+
+
 @dataclass(frozen=True, eq=False)
 class IdentificationResult:
     """The outcome of `identify`.
@@ -146,6 +152,20 @@ class IdentificationResult:
         """Name -> reason of the parameters left at their start values."""
         return {e.name: e.reason for e in self.estimates if not e.identifiable}
 
+    @property
+    def residual_verdict(self) -> str | None:
+        """Why the fit is not a result (its RMS residual, static or of the step responses, above
+        `RESIDUAL_MULTIPLE` times the noise: the model does not explain the measurements), or None."""
+        worst = max((v for v in (self.fit_rms, self.series.fit_rms if self.series else math.nan) if v == v),
+                    default=math.nan)  # fmt: skip
+        if not (worst > RESIDUAL_MULTIPLE * self.noise):
+            return None
+        return (
+            f"the fit's RMS residual {to_mm(worst):.4g} mm is {worst / self.noise:.0f} times the noise "
+            f"{to_mm(self.noise):.3g} mm (at most {RESIDUAL_MULTIPLE:g}): the model does not explain these "
+            "measurements (tips in another unit or frame, another arm, a loose mount?)"
+        )
+
     def estimate(self, name: str) -> ParameterEstimate:
         """The estimate of parameter `name` (KeyError if it was not fitted)."""
         for e in self.estimates:
@@ -166,6 +186,7 @@ class IdentificationResult:
             "fe_solves": self.fe_solves,
             "wall_s": self.wall_s,
             "series": None if self.series is None else self.series.to_json(),
+            "residual_verdict": self.residual_verdict,
         }
 
 

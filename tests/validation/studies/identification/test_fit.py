@@ -210,6 +210,10 @@ def test_a_perturbed_arm_is_identified_from_its_tips():
     start_rms = np.sqrt(np.mean((held.tips - FEModel(start).tip_position(held.pressures, held.payloads)) ** 2))
     assert start_rms > 10 * hi * NOISE
     assert result.to_json()["fe_solves"] == result.fe_solves
+    # a fit that explains its data to the noise is a result; one that leaves 11 times the noise is not
+    assert result.residual_verdict is None and result.to_json()["residual_verdict"] is None
+    unexplained = dataclasses.replace(result, fit_rms=11 * NOISE)
+    assert "is 11 times the noise 0.1 mm (at most 10)" in unexplained.residual_verdict
 
 
 def test_at_a_single_payload_the_load_to_stiffness_scale_is_unidentifiable():
