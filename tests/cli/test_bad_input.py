@@ -59,6 +59,7 @@ def write(tmp_path: Path, text: str | bytes, name: str = "arm.toml") -> str:
         (["train", "--steps", "-5"], "argument --steps: -5 must be an integer >= 1"),
         (["train", "--stop-at-mm", "nan"], "argument --stop-at-mm: nan is not a finite number [mm]"),
         (["info", "--threads", "1_0"], "argument --threads: '1_0' is not an integer"),
+        (["evaluate", "--points", "100000000"], "points 100000000 must be an integer in [1, 1000]"),
         (["train", "--device", "gpu"], "--device 'gpu' is not cpu, cuda or cuda:N"),
         (["calibrate", "--samples", "8"], "--samples 8 is too small"),
         (["calibrate", "--workers", "0"], "argument --workers: 0 must be an integer >= 1"),

@@ -44,6 +44,8 @@ PLANTS = ("reduced", "fem")
 PAPER_TABLE1_MM = TABLE1_MM
 """The paper's Table 1 [mm] (trajectory, controller) -> payload [g] -> MAE (`validation.paper.TABLE1_MM`)."""
 
+MAX_POINTS = 1_000  # [-] points per built-in trajectory (the paper has 50): each is an FE solve per step
+
 
 @dataclass(frozen=True)
 class EvaluationConfig:
@@ -61,8 +63,8 @@ class EvaluationConfig:
         for p in self.plants:
             if p not in PLANTS:
                 raise SoftarmInputError(f"unknown plant '{p}'; valid plants: {', '.join(PLANTS)}")
-        if self.points < 1:
-            raise SoftarmInputError(f"points {self.points} must be >= 1")
+        if not 1 <= self.points <= MAX_POINTS:
+            raise SoftarmInputError(f"points {self.points} must be an integer in [1, {MAX_POINTS}]")
         _ = self.resolved  # every trajectory checked (each target file read) on construction, and kept
         if self.jacobian_model not in ("pcc", "reduced"):
             raise SoftarmInputError(f"jacobian_model '{self.jacobian_model}' is not one of: pcc, reduced")
