@@ -90,5 +90,8 @@ def test_every_controller_runs_in_time_through_one_builder_table():
 def test_the_static_study_and_the_ladder_keep_their_own_orders_of_registry_names():
     assert set(STATIC_BASELINES) <= set(MODEL_BASED)
     assert TABLE1_CONTROLLERS == ("ik_open_loop", "jacobian_closed_loop", "rl", "rrl")  # the paper's columns
-    assert LADDER_POLICIES == ("rrl", "rl", "jacobian_closed_loop", "ik_open_loop")  # the ladder's rows
-    assert set(TABLE1_CONTROLLERS) == set(LADDER_POLICIES) == set(PAPER)
+    # the ladder's rows: the learned ones, the paper's two baselines, then the other model-based ones in registry order
+    others = tuple(c for c in MODEL_BASED if c not in ("jacobian_closed_loop", "ik_open_loop"))
+    assert others == ("ff_pcc", "ff_reduced", "ff_integral", "mpc", "jacobian_low_gain")
+    assert LADDER_POLICIES == ("rrl", "rl", "jacobian_closed_loop", "ik_open_loop", *others)
+    assert set(TABLE1_CONTROLLERS) == set(PAPER) and set(PAPER) < set(LADDER_POLICIES)

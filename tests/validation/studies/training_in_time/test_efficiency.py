@@ -198,7 +198,7 @@ def test_time_crossing_bisects_only_the_checkpoints_it_needs(timed_run, tmp_path
     with pytest.raises(SoftarmInputError, match="no saved checkpoint"):
         empty = tmp_path / "empty"
         empty.mkdir()
-        for f in ("policy.json", "config.json"):
+        for f in ("policy.json", "config.json", "policy.onnx"):  # a finished policy, without iteration checkpoints
             (empty / f).write_bytes((timed_run.directory / f).read_bytes())
         (empty / "model_final.pt").write_bytes((timed_run.directory / "model_final.pt").read_bytes())
         time_crossing(empty, SPEC)
