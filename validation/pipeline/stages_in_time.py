@@ -127,7 +127,7 @@ def evaluate_in_time_stage(
     model-based controller and of RRL on the moving circle; its JSON (without the key)."""
     from validation.studies.evaluation.in_time.figures import plot_time_convergence, plot_time_tracking
     from validation.studies.evaluation.in_time.models import ControllerModels
-    from validation.studies.evaluation.in_time.run import evaluate_in_time
+    from validation.studies.evaluation.in_time.run import controllers_to_run, evaluate_in_time
     from validation.studies.evaluation.policies import load_policies
 
     models = models or ControllerModels()
@@ -144,8 +144,9 @@ def evaluate_in_time_stage(
     if (hit := cached_stage(path, key)) is not None:
         ctx.reuse("evaluate_time")
         return {k: v for k, v in hit.items() if k != "stage_key"}
-    ctx.log("[evaluate in time] IK, Jacobian closed loop, RRL and RL on the static FE and the FE in time ...")
     policies = load_policies(list(policy_dirs.values()), ctx.spec)
+    names = ", ".join(controllers_to_run(cfg, policies))
+    ctx.log(f"[evaluate in time] {names} on the static FE and the FE in time ...")
 
     def progress(done: int, total: int, simulated: float) -> None:
         if done == total or done % max(total // 10, 1) == 0:
