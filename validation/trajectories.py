@@ -186,6 +186,9 @@ def representative_targets() -> np.ndarray:
     return np.vstack([circle()[[0]], viv[[0]], viv[[nearest_axis]]])
 
 
+MAX_POINTS = 1_000
+"""[-] The most points of a built-in trajectory a study may ask for (the paper's have 50; each is a target of every
+controller, payload and plant)."""
 MAX_TARGET_ROWS = 10_000
 """[-] The most rows a target file may have (each row is a fixed target of the points task)."""
 

@@ -157,21 +157,21 @@ def _static_dir(path: Path, meta: dict[str, Any], spec: ArmSpec, given: str | Pa
     want = meta["static_metadata_sha256"]
     recorded = Path(given) if given is not None else path / str(meta["static_artifact"])  # an absolute one wins
     beside = [] if given is not None else sorted(p for p in path.resolve().parent.iterdir() if p.is_dir())
+    held: dict[Path, object] = {}  # candidate -> the digest it holds
     for candidate in (recorded, *beside):
         if (candidate / METADATA).is_file() and candidate.resolve() != path.resolve():
             try:
-                found = read_static_metadata(candidate, spec).get("metadata_sha256")
+                held[candidate] = read_static_metadata(candidate, spec).get("metadata_sha256")
             except (SoftarmInputError, DamagedFileError):
                 if candidate is recorded:
                     raise
                 continue
-            if found == want:
+            if held[candidate] == want:
                 return candidate
-    if (recorded / METADATA).is_file():
-        held = read_static_metadata(recorded, spec).get("metadata_sha256")
+    if recorded in held:
         raise SoftarmInputError(
             f"{path / METADATA} was calibrated on the static artifact with 'metadata_sha256' {want!r}, but "
-            f"{recorded} holds {held!r}; {REDUCED_TIME_ARTIFACT.remedy} on this static model"
+            f"{recorded} holds {held[recorded]!r}; {REDUCED_TIME_ARTIFACT.remedy} on this static model"
         )
     raise SoftarmInputError(
         f"{path / METADATA}: its static reduced-model artifact ('metadata_sha256' {want!r}) is neither at {recorded} "

@@ -131,11 +131,12 @@ def evaluate_in_time_stage(
     from validation.studies.evaluation.policies import load_policies
 
     models = models or ControllerModels()
-    cfg = dataclasses.replace(time_evaluation_config(ctx.config), models=models)
+    base = time_evaluation_config(ctx.config)  # keyed without the models: their files' hashes stand for them
+    cfg = dataclasses.replace(base, models=models)
     key = stage_hash(
         ctx.spec,
         "evaluate_time",
-        time_evaluation_config(ctx.config),
+        base,
         sorted(policy_dirs.items()),
         [file_hash(Path(d) / "policy.json") for d in policy_dirs.values()],
         *_model_hashes(models),

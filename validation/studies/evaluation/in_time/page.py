@@ -78,15 +78,20 @@ def summary_table(data: dict[str, Any], every_rate: bool = True) -> list[str]:
 
 def verdicts(data: dict[str, Any]) -> list[str]:
     """One bullet per target of the control study in time: met or MISSED, with the number."""
+    return [line for line, _ in _judged(data)]
+
+
+def _judged(data: dict[str, Any]) -> list[tuple[str, bool | None]]:
+    """(bullet, met: True / False, None where nothing is judged) per target of the control study in time."""
     rows = _rows(data)
     if not rows:
-        return ["- no rows: nothing to judge"]
+        return [("- no rows: nothing to judge", None)]
     top = max(r["control_hz"] for r in rows)
-    out = []
+    out: list[tuple[str, bool | None]] = []
     for c, traj, limit in TARGETS:
         mine = [r["mae_mm"] for r in rows if (r["task"], r["plant"], r["trajectory"], r["controller"], r["control_hz"])
                 == ("moving", "fem_time", traj, c, top)]  # fmt: skip
-        out.append(_verdict(f"{c}, moving {traj}, FE in time, {top:g} Hz, every payload: ≤ {limit:g} mm", mine))
+        out.append(_verdict(f"{c}, moving {traj}, FE in time, {top:g} Hz, every payload", limit, mine))
     model_based = [c for c in CONTROLLER_NAMES if not CONTROLLERS[c].learned and CONTROLLERS[c].needs]
     for plant in ("fem_time", "fem_static"):
         for c in model_based:
@@ -94,7 +99,7 @@ def verdicts(data: dict[str, Any]) -> list[str]:
                     == ("points", plant, c, top)]  # fmt: skip
             if mine:
                 where = "FE in time" if plant == "fem_time" else "static FE"
-                out.append(_verdict(f"{c}, fixed targets, {where}, every payload: ≤ {FIXED_TARGET:g} mm", mine))
+                out.append(_verdict(f"{c}, fixed targets, {where}, every payload", FIXED_TARGET, mine))
     told = {
         (r["task"], r["trajectory"], r["payload_g"], r["controller"], r["plant"], r["control_hz"]): r["mae_mm"]
         for r in rows
@@ -109,55 +114,51 @@ def verdicts(data: dict[str, Any]) -> list[str]:
                 ratios.append(r["mae_mm"] / known)
         if ratios:
             worst = max(ratios)
-            state = "met" if worst <= UNKNOWN_RATIO else "MISSED"
-            out.append(
-                f"- {c}, payload not told, moving targets, FE in time: ≤ {UNKNOWN_RATIO:g}× its MAE told: {state} "
-                f"(worst ratio {worst:.2f})"
-            )
+            met = worst <= UNKNOWN_RATIO
+            line = f"- {c}, payload not told, moving targets, FE in time: ≤ {UNKNOWN_RATIO:g}× its MAE told: "
+            out.append((line + f"{'met' if met else 'MISSED'} (worst ratio {worst:.2f})", met))
     stats = data.get("controller_stats", {}).get(MPC)
     if stats:
-        out.append(
-            f"- MPC steps that fell back to the feedforward: {stats.get('fallbacks', 0):.0f} of "
-            f"{stats.get('decisions', 0):.0f} decisions"
-        )
+        line = f"- MPC steps that fell back to the feedforward: {stats.get('fallbacks', 0):.0f} of "
+        out.append((line + f"{stats.get('decisions', 0):.0f} decisions", None))
     return out
 
 
-def _verdict(what: str, values: list[float | None]) -> str:
+def _verdict(what: str, limit: float, values: list[float | None]) -> tuple[str, bool | None]:
+    """The bullet of one MAE target `limit` [mm] over `values` [mm] (None: a failed episode), and whether it is met."""
+    what = f"{what}: ≤ {limit:g} mm"
     if not values:
-        return f"- {what}: not run"
+        return f"- {what}: not run", None
     v = [float("nan") if x is None else float(x) for x in values]
     if any(not math.isfinite(x) for x in v):
-        return f"- {what}: MISSED (a solver failure)"
-    limit = float(what.rsplit("≤ ", 1)[1].split()[0])
-    worst = max(v)
-    return f"- {what}: {'met' if worst <= limit else 'MISSED'} (worst {worst:.2f} mm)"
+        return f"- {what}: MISSED (a solver failure)", False
+    met = max(v) <= limit
+    return f"- {what}: {'met' if met else 'MISSED'} (worst {max(v):.2f} mm)", met
 
 
 def page_block(data: dict[str, Any], source: str, full: bool) -> str:
     """The block between the markers: with `full`, the summary table at every rate, the verdicts and every table;
-    without (the README), the summary table at the arm's rate and the verdicts counted, the missed ones named."""
+    without (the README), the summary table at the arm's rate and the verdicts counted."""
     lines = [PAGE_BEGIN, "", f"From `{source}` (`softarm evaluate --time`).", "", *summary_table(data, full), ""]
-    said = verdicts(data)
+    judged = _judged(data)
     if not full:
-        missed, met = sum("MISSED" in v for v in said), sum(": met" in v for v in said)
+        met, missed = sum(m is True for _, m in judged), sum(m is False for _, m in judged)
         lines += [f"Targets: {met} met, {missed} missed, each with its number in the study's page.", ""]
         lines.append(PAGE_END)
         return "\n".join(lines)
-    lines += ["Targets:", "", *said, ""]
-    if full:
-        lines += ["### Every table", "", time_markdown(TimeReport.from_dict(data)).rstrip(), ""]
-        sweep = data.get("speed_sweep") or []
-        if sweep:
-            lines += ["MAE against the target's speed (FE in time) [mm]:", ""]
-            lines += ["| controller | " + " | ".join(f"{r['speed_mm_s']:.0f} mm/s" for r in sweep
-                      if r["controller"] == sweep[0]["controller"]) + " |"]  # fmt: skip
-            speeds = [r["speed_mm_s"] for r in sweep if r["controller"] == sweep[0]["controller"]]
-            lines += ["|---|" + "---|" * len(speeds)]
-            for c in dict.fromkeys(r["controller"] for r in sweep):
-                by = {r["speed_mm_s"]: r["mae_mm"] for r in sweep if r["controller"] == c}
-                lines += [f"| {c} | " + " | ".join(_span([by.get(s)]) for s in speeds) + " |"]
-            lines += [""]
+    lines += ["Targets:", "", *(line for line, _ in judged), ""]
+    lines += ["### Every table", "", time_markdown(TimeReport.from_dict(data)).rstrip(), ""]
+    sweep = data.get("speed_sweep") or []
+    if sweep:
+        lines += ["MAE against the target's speed (FE in time) [mm]:", ""]
+        lines += ["| controller | " + " | ".join(f"{r['speed_mm_s']:.0f} mm/s" for r in sweep
+                  if r["controller"] == sweep[0]["controller"]) + " |"]  # fmt: skip
+        speeds = [r["speed_mm_s"] for r in sweep if r["controller"] == sweep[0]["controller"]]
+        lines += ["|---|" + "---|" * len(speeds)]
+        for c in dict.fromkeys(r["controller"] for r in sweep):
+            by = {r["speed_mm_s"]: r["mae_mm"] for r in sweep if r["controller"] == c}
+            lines += [f"| {c} | " + " | ".join(_span([by.get(s)]) for s in speeds) + " |"]
+        lines += [""]
     lines.append(PAGE_END)
     return "\n".join(lines)
 

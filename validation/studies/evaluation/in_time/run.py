@@ -58,7 +58,13 @@ from validation.studies.evaluation.in_time.models import ControllerModels, reduc
 from validation.studies.evaluation.in_time.results import TimeReport, summarise
 from validation.studies.evaluation.registry import CONTROLLERS, check_controllers
 from validation.studies.evaluation.static.run import shared_env
-from validation.trajectories import ResolvedTrajectory, closed_polyline_length, resolve_trajectories, trajectory
+from validation.trajectories import (
+    MAX_POINTS,
+    ResolvedTrajectory,
+    closed_polyline_length,
+    resolve_trajectories,
+    trajectory,
+)
 from validation.units import to_g
 
 if TYPE_CHECKING:
@@ -67,7 +73,6 @@ if TYPE_CHECKING:
 MAX_CONTROL_HZ = 100.0  # [Hz] above it the control period is shorter than the plant's integrator step
 LAP_TIMES: tuple[tuple[str, float], ...] = (("circle", 10.0), ("viviani", 20.0))
 """[s] time of one traversal of each closed curve in the moving task (both are 630 mm long: 63 and 32 mm/s)."""
-MAX_POINTS = 1_000  # [-] targets per trajectory in the points task (the paper's trajectories have 50)
 MAX_EPISODE_S = 600.0  # [s] the longest time budget per fixed target, and the longest lap of a moving target
 MAX_SIMULATED_S = 100_000.0  # [s] the most FE time one evaluation may simulate (the default runs 7,640 s)
 LOOKAHEAD = 100  # [-] control instants of a moving target's reference given past the episode's end (the preview)
@@ -418,7 +423,6 @@ __all__ = [
     "LAP_TIMES",
     "MAX_CONTROL_HZ",
     "MAX_EPISODE_S",
-    "MAX_POINTS",
     "MAX_SIMULATED_S",
     "TimeEvaluationConfig",
     "config_dict",

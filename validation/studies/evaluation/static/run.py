@@ -31,7 +31,7 @@ from training.mdp import ReachMDP, Tasks, torch_plant
 from validation.paper import PAYLOADS_KG, TABLE1_MM, TRAJECTORY_POINTS
 from validation.studies.evaluation.registry import IK_OPEN_LOOP, JACOBIAN_CLOSED_LOOP, LEARNED, RL, RRL
 from validation.studies.evaluation.static.controllers import STATIC_BASELINES
-from validation.trajectories import ResolvedTrajectory, resolve_trajectories
+from validation.trajectories import MAX_POINTS, ResolvedTrajectory, resolve_trajectories
 from validation.units import to_g, to_mm
 
 if TYPE_CHECKING:
@@ -43,8 +43,6 @@ PLANTS = ("reduced", "fem")
 
 PAPER_TABLE1_MM = TABLE1_MM
 """The paper's Table 1 [mm] (trajectory, controller) -> payload [g] -> MAE (`validation.paper.TABLE1_MM`)."""
-
-MAX_POINTS = 1_000  # [-] points per built-in trajectory (the paper has 50): each is an FE solve per step
 
 
 @dataclass(frozen=True)
