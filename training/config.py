@@ -23,10 +23,21 @@ from typing import Any, Literal, get_args
 
 from softarm_fem.errors import SoftarmInputError
 
-Prior = Literal["ik", "none"]
-"""Episode start options: ``ik`` starts from the PCC inverse-kinematics pressures (RRL), ``none`` from a random
-in-bound guess (RL from scratch)."""
+Prior = Literal["ik", "none", "ff_reduced", "ff_integral"]
+"""What the policy's action is added to. ``ik`` (the paper's RRL): episodes start from the PCC inverse-kinematics
+pressures and each action changes the command; ``none`` (RL from scratch): the same action law from a random in-bound
+guess; ``ff_reduced`` (RRL on a model-based prior, in time only): each command is the reduced model's feedforward
+with preview (`controllers.feedforward.Feedforward`: its inverse at the stated payload of the target `prior_lead`
+ahead) plus the action as a residual, ``action * action_scale`` per chamber; episodes start at rest at the reduced
+model's inverse of the first target; ``ff_integral`` (in time only): the same on the feedforward + filtered integral
+feedback (`controllers.integral.FeedforwardIntegral` at ``prior_gain`` and ``prior_filter_length``, from
+``softarm tune``)."""
 PRIORS: tuple[str, ...] = get_args(Prior)
+MODEL_BASED_PRIORS: tuple[str, ...] = ("ff_reduced", "ff_integral")
+"""The priors that are a model-based controller in time (the action is a residual on its command)."""
+PRIOR_LABELS = {"ik": "pcc_ik", "none": "none", "ff_reduced": "ff_reduced", "ff_integral": "ff_integral"}
+"""The name of each prior in tables and summary rows: the PCC IK, none, or the model-based controller's registry
+name."""
 StateDtype = Literal["float32", "float64"]
 Activation = Literal[
     "elu", "selu", "relu", "crelu", "lrelu", "tanh", "sigmoid", "softplus", "gelu", "swish", "mish", "identity"
@@ -35,12 +46,18 @@ Activation = Literal[
 StdType = Literal["scalar", "log"]
 Schedule = Literal["adaptive", "fixed"]
 LoggerName = Literal["tensorboard", "wandb", "neptune"]
-Observation = Literal["paper", "extended"]
+Observation = Literal["paper", "extended", "preview"]
 """``paper``: the paper's 13 values (tip, target - tip, payload, pressures); ``extended``: those, then the previous
-applied action (6), the measured tip velocity (3) and the time in the episode (1): 23 values (MDP in time only)."""
+applied action (6), the measured tip velocity (3) and the time in the episode (1): 23 values (MDP in time only);
+``preview`` (in time only, for moving targets): the paper's 13, the previous applied action (6), the measured tip's
+motion (3), the reference over the next ``preview_steps`` control instants relative to the current target
+(3 per instant), and with a model-based prior its command (6); no time in the episode (a trajectory runs longer
+than a training episode)."""
 OBSERVATIONS: tuple[str, ...] = get_args(Observation)
 OBS_DIMS = {"paper": 13, "extended": 23}
-"""Observation size of each observation set."""
+"""Observation size of the fixed-size observation sets (``preview``: see `EnvConfig.obs_dim`)."""
+MAX_PREVIEW_STEPS = 50
+"""Most control instants of preview an observation may hold [-] (5 s at 10 Hz)."""
 
 
 def _unit(unit: str) -> str:
@@ -146,7 +163,16 @@ class EnvConfig:
     # [s] the MDP in time: one step holds the command for this period on a plant in time (the dynamic reduced
     # model); None: the static MDP (every step a new equilibrium), whose policies run at any control rate
     control_period: float | None = None
-    observation: Observation = "paper"  # "paper" (13) or "extended" (23, in time only); see `Observation`
+    observation: Observation = "paper"  # "paper" (13), "extended" (23) or "preview" (in time only); `Observation`
+    # [control instants] of the reference ahead in the "preview" observation: 4 at 10 Hz is 0.4 s, a third of the
+    # first bending period and three times the arm's lag
+    preview_steps: int = 4
+    # [s] prior "ff_reduced": how far ahead its feedforward inverts the reference; None: the arm's lag at the control
+    # period (`controllers.feedforward.default_lead`: T / 2 + dead time + time constant), as the evaluation's
+    # ff_reduced
+    prior_lead: float | None = None
+    prior_gain: float | None = None  # [1/s] prior "ff_integral": its integral gain k_i (`softarm tune`); required
+    prior_filter_length: int = 1  # [control periods] prior "ff_integral": its moving-average length M (`softarm tune`)
     # in time only: the target moves during the episode, along the plant's static tips of pressures going linearly
     # from one random in-bound set to another (so every instant's target is reachable)
     moving_target: bool = False
@@ -179,13 +205,33 @@ class EnvConfig:
         if self.control_period is not None:
             _check_real("control_period", self.control_period, "s", gt=0)
         _check_choice("observation", self.observation, Observation)
+        _check_int("preview_steps", self.preview_steps, 1, "control instants")
+        if self.preview_steps > MAX_PREVIEW_STEPS:
+            raise SoftarmInputError(
+                f"preview_steps = {self.preview_steps} control instants must be within [1, {MAX_PREVIEW_STEPS}]"
+            )
+        if self.prior_lead is not None:
+            _check_real("prior_lead", self.prior_lead, "s", ge=0, le=2.0)
+        if self.prior_gain is not None:
+            _check_real("prior_gain", self.prior_gain, "1/s", ge=0, le=100.0)
+        _check_int("prior_filter_length", self.prior_filter_length, 1, "control periods")
+        if self.prior_filter_length > 100:
+            raise SoftarmInputError(
+                f"prior_filter_length = {self.prior_filter_length} control periods must be within [1, 100]"
+            )
+        if self.prior == "ff_integral" and self.prior_gain is None:
+            raise SoftarmInputError(
+                "prior 'ff_integral' needs its integral gain prior_gain [1/s] and filter length prior_filter_length "
+                "(from softarm tune: softarm train --tuning FILE)"
+            )
         if not isinstance(self.moving_target, bool):
             raise SoftarmInputError(f"moving_target = {self.moving_target!r} must be True or False")
         if self.randomisation is not None and not isinstance(self.randomisation, RandomisationConfig):
             raise SoftarmInputError(f"randomisation = {self.randomisation!r} must be a RandomisationConfig or None")
         if self.control_period is None:
             timed = {
-                "observation": self.observation != "paper",
+                f"observation {self.observation!r}": self.observation != "paper",
+                f"prior {self.prior!r}": self.prior in MODEL_BASED_PRIORS,
                 "moving_target": self.moving_target,
                 "randomisation": self.randomisation is not None,
             }
@@ -198,8 +244,21 @@ class EnvConfig:
 
     @property
     def obs_dim(self) -> int:
-        """Observation size [-] (13 for the paper's set, 23 extended)."""
+        """Observation size [-]: 13 for the paper's set, 23 extended; preview 22 + 3 per preview instant, + 6 with a
+        model-based prior (its command)."""
+        if self.observation == "preview":
+            return 22 + 3 * self.preview_steps + (6 if self.residual_prior else 0)
         return OBS_DIMS[self.observation]
+
+    @property
+    def residual_prior(self) -> bool:
+        """True when the action is a residual on a model-based controller's command (see `Prior`)."""
+        return self.prior in MODEL_BASED_PRIORS
+
+    @property
+    def prior_label(self) -> str:
+        """The prior's name in tables: ``pcc_ik``, ``none`` or the model-based controller's (`PRIOR_LABELS`)."""
+        return PRIOR_LABELS[self.prior]
 
     @property
     def in_time(self) -> bool:

@@ -4,12 +4,16 @@ State (13), normalised: tip position / arm rest length (3), (target - tip) / err
 scale (1), the six chamber pressures mapped from their bounds to [-1, 1] (6). The MDP in time (``control_period``
 set; `training.time_env`) may extend it (``observation="extended"``, 23) with the previous applied action (6), the
 measured tip's displacement over the last control period / error scale (3) and the fraction of the episode gone
-(1), and may move the target: a task then carries a pressure path, and the target at episode fraction s is the
-plant's tip at the pressures s of the way along it. Action (6) in [-1, 1]: a pressure
-change of ``action * action_scale`` per chamber, the result clipped to the pressure bounds. An episode starts
-from the PCC inverse-kinematics pressures for its target (prior ``ik``, RRL) or from a random in-bound guess
-(prior ``none``, RL), and targets are the tips of random in-bound pressures through the plant, so every target is
-reachable on the level being trained on.
+(1), or (``observation="preview"``) with the previous action, the displacement, the reference over the next
+``preview_steps`` control instants minus the current target / error scale (3 each) and, with a model-based prior,
+that prior's command mapped to [-1, 1] (6); and it may move the target: a task then carries a pressure path, and the
+target at episode fraction s is the plant's tip at the pressures s of the way along it (past the episode's end it
+holds). Action (6) in [-1, 1]: a pressure change of ``action * action_scale`` per chamber, the result clipped to
+the pressure bounds; with a model-based prior (``ff_reduced``) the action is a residual on that prior's command
+instead (command = prior + action * action_scale, clipped). An episode starts from the PCC inverse-kinematics
+pressures for its target (prior ``ik``, RRL), from the reduced model's inverse (prior ``ff_reduced``) or from a
+random in-bound guess (prior ``none``, RL), and targets are the tips of random in-bound pressures through the
+plant, so every target is reachable on the level being trained on.
 
 `ReachMDP` holds only constants derived from the arm and the config; the environments (`SoftArmVecEnv`,
 `SoftArmReachEnv`) and evaluation on other levels (`training.evaluation`) hold the state and call it, so all of
@@ -31,6 +35,7 @@ from training.reward import reaching_reward
 
 if TYPE_CHECKING:
     from softarm_fem.spec import ArmSpec
+    from training.feedforward_prior import ModelBasedPrior
 
 OBS_DIM = 13
 """Observation size of the paper's set: tip (3), target - tip (3), payload (1), pressures (6)."""
@@ -146,18 +151,24 @@ class Tasks:
 
 @dataclass(frozen=True)
 class TimeObservation:
-    """What the extended observation adds in time (`EnvConfig.observation == "extended"`).
+    """What the observations in time add (`EnvConfig.observation` ``"extended"`` or ``"preview"``).
 
     Attributes:
         previous_action: The last applied (clipped) action, zero at the episode start [-]. Shape: (batch, 6).
         displacement: Measured tip now minus the measured tip one control period ago, zero at the start [m].
             Shape: (batch, 3).
         elapsed: Control steps taken / episode length [-]. Shape: (batch,).
+        preview: The reference at this and the next ``preview_steps`` control instants [m] (``"preview"``).
+            Shape: (batch, H + 1, 3).
+        prior_command: The model-based prior's command for this instant [Pa] (``"preview"`` with prior
+            ``ff_reduced``). Shape: (batch, 6).
     """
 
     previous_action: torch.Tensor
     displacement: torch.Tensor
     elapsed: torch.Tensor
+    preview: torch.Tensor | None = None  # the reference at this and the next instants [m] (batch, H + 1, 3)
+    prior_command: torch.Tensor | None = None  # the model-based prior's command for this instant [Pa] (batch, 6)
 
     @classmethod
     def start(cls, tip: torch.Tensor) -> TimeObservation:
@@ -183,10 +194,13 @@ class ReachMDP:
         spec: The arm (`softarm_fem.ArmSpec`): pressure bounds [Pa] and rest length [m].
         cfg: The MDP config (never modified).
         plant: The forward map episodes run on (see `torch_plant`).
-        prior: The IK prior for ``cfg.prior == "ik"``; defaults to `pcc_prior(spec)`. Unused for ``"none"``.
+        prior: The episode start for ``cfg.prior`` ``"ik"`` (defaults to `pcc_prior(spec)`) and ``"ff_reduced"``
+            (defaults to the full inverse of `feedforward`). Unused for ``"none"``.
         device: Torch device of every tensor this MDP makes.
         dtype: Floating dtype of the physical state (pressures, tips, targets) and rewards; observations are
             always float32 (what the policy networks take).
+        feedforward: The model-based prior of ``cfg.prior`` ``"ff_reduced"`` or ``"ff_integral"``
+            (`training.feedforward_prior`; `training.time_env.TimeEpisodes` runs a fresh copy per batch of episodes).
     """
 
     def __init__(
@@ -197,6 +211,7 @@ class ReachMDP:
         prior: TorchPrior | None = None,
         device: torch.device | str = "cpu",
         dtype: torch.dtype | None = None,
+        feedforward: ModelBasedPrior | None = None,
     ) -> None:
         dtype = getattr(torch, cfg.state_dtype) if dtype is None else dtype
         self.spec = spec
@@ -210,6 +225,9 @@ class ReachMDP:
         self.tip_scale = float(spec.rest_length)  # [m]
         if cfg.prior == "ik" and prior is None:
             prior = pcc_prior(spec)
+        self.feedforward = feedforward
+        if cfg.residual_prior and prior is None and feedforward is not None:
+            prior = feedforward.inverse
         self.prior = prior
 
     # ------------------------------------------------------------------------------------------------ state
@@ -228,21 +246,20 @@ class ReachMDP:
             targets: Targets [m]. Shape: (batch, 3).
             payloads: Payloads [kg]. Shape: (batch,).
             pressures: Chamber pressures (commanded, in time) [Pa]. Shape: (batch, 6).
-            timing: The extended observation's values; needed for ``observation == "extended"``, else ignored.
+            timing: The values in time; needed for ``observation`` ``"extended"`` and ``"preview"`` (with its
+                preview, and with a model-based prior its command), else ignored.
 
         Returns:
             Observations. Shape: (batch, ``cfg.obs_dim``), float32.
 
         Raises:
-            ValueError: the extended observation without `timing`.
+            ValueError: an observation in time without the values it needs.
         """
-        span = self.upper - self.lower
-        p_norm = torch.where(span > 0, 2.0 * (pressures - self.lower) / span.clamp_min(1e-12) - 1.0, 0.0)
         parts = [
             tip / self.tip_scale,
             (targets - tip) / self.cfg.error_scale,
             (payloads / self.cfg.payload_scale).unsqueeze(-1),
-            p_norm,
+            self.normalised_pressures(pressures),
         ]
         if self.cfg.observation == "extended":
             if timing is None:
@@ -252,7 +269,39 @@ class ReachMDP:
                 timing.displacement.to(tip.dtype) / self.cfg.error_scale,
                 timing.elapsed.to(tip.dtype).unsqueeze(-1),
             ]
+        elif self.cfg.observation == "preview":
+            parts += self._preview_parts(tip, targets, timing)
         return torch.cat(parts, dim=-1).to(torch.float32)
+
+    def normalised_pressures(self, pressures: torch.Tensor) -> torch.Tensor:
+        """Pressures [Pa] mapped from their bounds to [-1, 1] (0 for a chamber with no range). Shape: as given."""
+        span = self.upper - self.lower
+        return torch.where(span > 0, 2.0 * (pressures - self.lower) / span.clamp_min(1e-12) - 1.0, 0.0)
+
+    def _preview_parts(
+        self, tip: torch.Tensor, targets: torch.Tensor, timing: TimeObservation | None
+    ) -> list[torch.Tensor]:
+        h = self.cfg.preview_steps
+        if timing is None or timing.preview is None or timing.preview.shape[1] < h + 1:
+            raise ValueError(f"the preview observation needs the reference at the next {h} control instants (timing)")
+        ahead = (timing.preview[:, 1 : h + 1].to(tip.dtype) - targets.unsqueeze(1)) / self.cfg.error_scale
+        parts = [
+            timing.previous_action.to(tip.dtype),
+            timing.displacement.to(tip.dtype) / self.cfg.error_scale,
+            ahead.reshape(tip.shape[0], 3 * h),
+        ]
+        if self.cfg.residual_prior:
+            if timing.prior_command is None:
+                raise ValueError(f"the preview observation with prior {self.cfg.prior!r} needs its command (timing)")
+            parts.append(self.normalised_pressures(timing.prior_command.to(tip.dtype)))
+        return parts
+
+    def preview_at(self, tasks: Tasks, steps: int, horizon: int, payloads: torch.Tensor | None = None) -> torch.Tensor:
+        """The targets at control instants ``steps .. steps + horizon`` of the episode [m], held at the episode's end
+        (`targets_at` of each). Shape: (batch, horizon + 1, 3)."""
+        length = self.cfg.episode_length
+        rows = [self.targets_at(tasks, min((steps + j) / length, 1.0), payloads) for j in range(horizon + 1)]
+        return torch.stack(rows, 1)
 
     def targets_at(self, tasks: Tasks, fraction: float, payloads: torch.Tensor | None = None) -> torch.Tensor:
         """The tasks' targets [m] (batch, 3) at `fraction` (0..1) of the episode (fixed targets: as they are).
@@ -311,8 +360,9 @@ class ReachMDP:
         self, targets: torch.Tensor, payloads: torch.Tensor, generator: torch.Generator
     ) -> torch.Tensor:
         """Episode start pressures [Pa] for the configured prior. Shape: (batch, 6)."""
-        if self.cfg.prior == "ik":
-            assert self.prior is not None
+        if self.cfg.prior != "none":
+            if self.prior is None:
+                raise ValueError(f"prior {self.cfg.prior!r} has no start here: give the MDP its prior or feedforward")
             p0 = self.prior(targets, payloads).to(self.dtype)
             return torch.minimum(torch.maximum(p0, self.lower), self.upper)
         return self.random_pressures(int(targets.shape[0]), generator)

@@ -115,7 +115,8 @@ class TrainedPolicy:
         device: str = "cpu",
         control_period: float | None = None,
     ) -> ReachMDP:
-        """The training MDP (observation builder, action law, reward) with `level` as the plant.
+        """The training MDP (observation builder, action law, reward) with `level` as the plant (a model-based prior is
+        the loop's: see `validation.studies.evaluation.in_time.controllers.PolicyController`).
 
         Args:
             level: any fidelity level; numpy-only levels (``fem``) are wrapped by `training.mdp.torch_plant`.
@@ -143,11 +144,16 @@ class TrainedPolicy:
             SoftarmInputError: naming the policy, what it was trained for and what was asked.
         """
         env = self.config.env
+        if control_period is None and env.residual_prior:
+            raise SoftarmInputError(
+                f"policy {self.directory} is a residual on the model-based controller {env.prior_label!r} in time, "
+                "which only a loop in time runs; evaluate it in time (softarm evaluate --time)"
+            )
         if control_period is None and env.observation != "paper":
             raise SoftarmInputError(
                 f"policy {self.directory} observes {env.obs_dim} values ({env.observation!r}: with the previous "
-                "action, the tip's motion and the time in the episode), which only a loop in time has; evaluate it "
-                "in time (softarm evaluate --time)"
+                "action and the tip's motion), which only a loop in time has; evaluate it in time (softarm evaluate "
+                "--time)"
             )
         if control_period is None or env.control_period is None:
             return

@@ -16,6 +16,7 @@ payload that differs from the observed one).
 
 from __future__ import annotations
 
+import dataclasses
 from typing import TYPE_CHECKING, Any
 
 import torch
@@ -32,6 +33,7 @@ if TYPE_CHECKING:  # the levels are imported by whoever builds one
     from fidelity_levels.protocol import TimePlant
     from fidelity_levels.reduced_time import ReducedTimeModel
     from softarm_fem.spec import ArmSpec
+    from training.feedforward_prior import ModelBasedPrior
 
 PERIOD_TOLERANCE = 1e-9
 """Relative difference [-] under which two control periods are the same."""
@@ -56,9 +58,20 @@ def time_mdp(
     device: torch.device | str,
     dtype: torch.dtype | None,
 ) -> ReachMDP:
-    """The MDP in time on `plant`: its forward map (tasks, moving targets) is the plant's static map."""
+    """The MDP in time on `plant`: its forward map (tasks, moving targets) is the plant's static map; prior
+    ``ff_reduced`` is the feedforward of that same static map (`training.feedforward_prior.FeedforwardPrior`),
+    ``ff_integral`` that plus its integral feedback (`training.feedforward_prior.IntegralPrior`)."""
     check_period(cfg, plant)
-    return ReachMDP(spec, cfg, torch_plant(plant.static), prior, device, dtype)
+    feedforward: ModelBasedPrior | None = None
+    if cfg.residual_prior:
+        from training.feedforward_prior import FeedforwardPrior, IntegralPrior
+
+        # without the full-solve fallback: see `FeedforwardPrior` for its cost and the decisions it changes
+        feedforward = FeedforwardPrior(plant.static, spec, float(plant.control_period), cfg.prior_lead, fallback=False)
+        if cfg.prior == "ff_integral":
+            assert cfg.prior_gain is not None  # EnvConfig refuses ff_integral without it
+            feedforward = IntegralPrior(feedforward, cfg.prior_gain, cfg.prior_filter_length)
+    return ReachMDP(spec, cfg, torch_plant(plant.static), prior, device, dtype, feedforward)
 
 
 class TimeEpisodes:
@@ -77,6 +90,14 @@ class TimeEpisodes:
         self.cfg = mdp.cfg
         self.randomisation = self.cfg.randomisation if randomise else None
         self.steps = 0
+        # the model-based prior's episode state is this batch's own (a held-out rollout runs beside training's)
+        self.feedforward = ff = None if mdp.feedforward is None else mdp.feedforward.fresh()
+        # instants of the reference ahead that the observation and the prior read
+        self.horizon = max(self.cfg.preview_steps if self.cfg.observation == "preview" else 0, ff.preview if ff else 0)
+
+    def _timed(self, timing: TimeObservation) -> TimeObservation:
+        """`timing` with the preview and the prior's command of this instant."""
+        return dataclasses.replace(timing, preview=self.preview, prior_command=self.prior_command)
 
     @torch.no_grad()  # the plant may have trainable parameters (the static map's residual network)
     def start(self, tasks: Tasks, generator: torch.Generator, sensor: torch.Generator) -> None:
@@ -104,8 +125,13 @@ class TimeEpisodes:
         self.pressures = self.tasks.start_pressures
         self.measured = self.plant.reset(self.pressures, self.true_payloads, generator=sensor, **kwargs).to(mdp.dtype)
         self.tip = self.plant.tip.to(mdp.dtype)
-        self.targets = mdp.targets_at(self.tasks, 0.0, self.true_payloads)
-        self.timing = TimeObservation.start(self.measured)
+        self.preview = mdp.preview_at(self.tasks, 0, self.horizon, self.true_payloads)
+        self.targets = self.preview[:, 0]
+        self.prior_command = None
+        if self.feedforward is not None:  # the prior's first decision, at the payload the policy is told
+            self.prior_command = self.feedforward.start(self.preview, self.payloads, self.measured)
+            self.prior_command = self.prior_command.to(mdp.device, mdp.dtype)
+        self.timing = self._timed(TimeObservation.start(self.measured))
         self.error = torch.linalg.vector_norm(self.targets - self.tip, dim=-1)
         self.start_error = self.error
         self.steps = 0
@@ -118,13 +144,22 @@ class TimeEpisodes:
     def step(self, actions: torch.Tensor) -> tuple[torch.Tensor, dict[str, torch.Tensor], torch.Tensor, torch.Tensor]:
         """One control period: (rewards (batch,), reward terms, action_clipped (batch, 6), pressure_clipped)."""
         mdp = self.mdp
-        pressures, applied, action_clipped, pressure_clipped = mdp.apply_action(self.pressures, actions)
+        # the action changes the command held now, or (model-based prior) is a residual on the prior's command
+        base = self.pressures if self.prior_command is None else self.prior_command
+        pressures, applied, action_clipped, pressure_clipped = mdp.apply_action(base, actions)
         measured, tip = self.plant.step(pressures)
         measured, tip = measured.to(mdp.dtype), tip.to(mdp.dtype)
         self.steps += 1
-        self.targets = mdp.targets_at(self.tasks, self.steps / self.cfg.episode_length, self.true_payloads)
+        if self.tasks.target_path is not None:  # the reference moves on: one new instant at the preview's end
+            end = min((self.steps + self.horizon) / self.cfg.episode_length, 1.0)
+            last = mdp.targets_at(self.tasks, end, self.true_payloads)
+            self.preview = torch.cat([self.preview[:, 1:], last.unsqueeze(1)], 1)
+        self.targets = self.preview[:, 0]
+        if self.feedforward is not None:
+            self.prior_command = self.feedforward.step(self.preview, measured).to(mdp.device, mdp.dtype)
         rewards, terms = mdp.reward(tip, self.targets, self.error, applied)
-        self.timing = TimeObservation.after(applied, measured, self.measured, self.steps, self.cfg.episode_length)
+        timing = TimeObservation.after(applied, measured, self.measured, self.steps, self.cfg.episode_length)
+        self.timing = self._timed(timing)
         self.pressures, self.measured, self.tip = pressures, measured, tip
         self.error = torch.linalg.vector_norm(self.targets - tip, dim=-1)
         return rewards, terms, action_clipped, pressure_clipped

@@ -76,7 +76,7 @@ def test_iterations_cover_the_budget():
     [
         (EnvConfig, {"num_envs": 0}, "num_envs = 0 must be an integer >= 1"),
         (EnvConfig, {"num_envs": 8.0}, "num_envs = 8.0 must be an integer >= 1"),
-        (EnvConfig, {"prior": "pcc"}, "prior = 'pcc' is not one of ('ik', 'none')"),
+        (EnvConfig, {"prior": "pcc"}, "prior = 'pcc' is not one of ('ik', 'none', 'ff_reduced')"),
         (EnvConfig, {"action_scale": 0.0}, "action_scale = 0.0 Pa must be a finite number > 0 Pa"),
         (EnvConfig, {"action_scale": math.nan}, "action_scale = nan Pa must be a finite number > 0 Pa"),
         (EnvConfig, {"payload_range": (0.2, 0.1)}, "payload_range[1] = 0.1 kg must be a finite number >= 0.2 kg"),
@@ -95,7 +95,7 @@ def test_iterations_cover_the_budget():
         (TrainConfig, {"eval_interval": True}, "eval_interval = True iterations must be an integer >= 1 iterations"),
         (TrainConfig, {"eval_ratio": 1.0}, "eval_ratio = 1.0 must be a finite number > 1"),
         (EnvConfig, {"control_period": 0.0}, "control_period = 0.0 s must be a finite number > 0 s"),
-        (EnvConfig, {"observation": "full"}, "observation = 'full' is not one of ('paper', 'extended')"),
+        (EnvConfig, {"observation": "full"}, "observation = 'full' is not one of ('paper', 'extended', 'preview')"),
         (
             RandomisationConfig,
             {"noise": (1e-3, 0.0)},

@@ -1,4 +1,5 @@
-"""`softarm train`: residual RL (``--prior ik``) or RL from scratch (``--prior none``) with rsl-rl PPO.
+"""`softarm train`: residual RL (``--prior ik`` on the PCC IK, ``--prior ff_reduced`` on the reduced model's
+feedforward with preview, in time) or RL from scratch (``--prior none``) with rsl-rl PPO.
 
 Thin shell over `training.runner.train`: builds the level and the config from the flags (mm, kPa, g here only),
 shows progress, prints a summary and optionally writes it as JSON (its keys are a documented contract).
@@ -12,8 +13,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from softarm_fem.errors import SoftarmInputError
+from training.config import MODEL_BASED_PRIORS, OBSERVATIONS, PRIORS, EnvConfig
 from validation.cli._common import add_arm_option, add_json_option, arm_from_args, positive_float, positive_int
-from validation.defaults import REDUCED_ARTIFACT, REDUCED_TIME_ARTIFACT
+from validation.defaults import REDUCED_ARTIFACT, REDUCED_TIME_ARTIFACT, TUNING_DEFAULT
 
 if TYPE_CHECKING:  # imported lazily at run time (the levels and the trainer are heavy)
     from softarm_fem.spec import ArmSpec
@@ -36,7 +38,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="train a reaching policy with rsl-rl PPO (RRL with the IK prior, or RL from scratch)",
         description="Train a reaching policy with rsl-rl PPO on a fidelity level and report the held-out MAE.",
     )
-    p.add_argument("--prior", choices=("ik", "none"), default="ik", help="ik: residual RL on the PCC IK; none: RL")
+    p.add_argument(
+        "--prior",
+        choices=PRIORS,
+        default="ik",
+        help="ik: residual RL on the PCC IK (the paper's); ff_reduced (in time): residual RL on the reduced model's "
+        "feedforward with preview; ff_integral (in time): on that plus the tuned integral feedback; none: RL from "
+        "scratch",
+    )
     p.add_argument(
         "--level",
         choices=LEVELS,
@@ -58,9 +67,24 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     t = p.add_argument_group("the MDP in time (--level reduced_time)")
     t.add_argument(
         "--observation",
-        choices=("paper", "extended"),
+        choices=OBSERVATIONS,
         default="paper",
-        help="paper: the 13 values of the paper; extended: also the previous action, tip motion, time (23)",
+        help="paper: the 13 values of the paper; extended: also the previous action, tip motion, time (23); "
+        "preview: the paper's, the previous action, tip motion, the reference over the next --preview-steps "
+        "instants and the prior's command",
+    )
+    t.add_argument(
+        "--preview-steps",
+        type=positive_int,
+        default=EnvConfig.preview_steps,
+        help=f"with --observation preview: control instants of the reference ahead (default {EnvConfig.preview_steps})",
+    )
+    t.add_argument(
+        "--tuning",
+        metavar="FILE",
+        default=None,
+        help=f"with --prior ff_reduced or ff_integral: the prior's lead (and gain, filter length) from softarm tune "
+        f"(default {TUNING_DEFAULT} where it exists; ff_reduced without one: the arm's lag as lead)",
     )
     t.add_argument("--moving-target", action="store_true", help="targets move during each episode")
     t.add_argument(
@@ -98,7 +122,8 @@ def _level(args: argparse.Namespace, spec: ArmSpec) -> TrainLevel:
             )
         return make_level("reduced_time", spec, args.reduced_time)
     options = (
-        ("--observation extended", args.observation != "paper"),
+        (f"--observation {args.observation}", args.observation != "paper"),
+        (f"--prior {args.prior}", args.prior in MODEL_BASED_PRIORS),
         ("--moving-target", args.moving_target),
         ("--randomise", args.randomise),
     )
@@ -113,6 +138,34 @@ def _level(args: argparse.Namespace, spec: ArmSpec) -> TrainLevel:
     return make_level(args.level, spec, args.reduced)
 
 
+def prior_settings(args: argparse.Namespace, spec: ArmSpec, period: float) -> dict[str, float | int]:
+    """The EnvConfig fields of a model-based prior from the tuning (`softarm tune`) at the loop's rate: its lead,
+    and for ff_integral its integral gain and filter length; {} for the other priors.
+
+    Raises:
+        SoftarmInputError: ff_integral without a tuning file, or a tuning file that is missing.
+    """
+    from controllers.tuning import Tuning
+
+    if args.prior not in MODEL_BASED_PRIORS:
+        return {}
+    path = args.tuning if args.tuning is not None else (TUNING_DEFAULT if TUNING_DEFAULT.exists() else None)
+    if path is None:
+        if args.prior == "ff_integral":
+            raise SoftarmInputError(
+                f"--prior ff_integral needs its gain and filter length from softarm tune: pass --tuning FILE (no "
+                f"{TUNING_DEFAULT})"
+            )
+        return {}
+    if not Path(path).is_file():
+        raise SoftarmInputError(f"--tuning {path} does not exist (softarm tune writes it)")
+    rate = Tuning.load(path, spec).at(1.0 / period)
+    out: dict[str, float | int] = {"prior_lead": rate.lead}
+    if args.prior == "ff_integral":
+        out.update(prior_gain=rate.integral_gain, prior_filter_length=rate.filter_length)
+    return out
+
+
 def run(args: argparse.Namespace) -> int:
     """Run ``softarm train``; returns the exit code."""
     from rich.console import Console
@@ -121,7 +174,7 @@ def run(args: argparse.Namespace) -> int:
 
     from fidelity_levels import TimePlant
     from softarm_fem.provenance import write_json
-    from training.config import EnvConfig, RandomisationConfig, TrainConfig
+    from training.config import RandomisationConfig, TrainConfig
     from training.runner import train
 
     check_device(args.device)
@@ -129,15 +182,20 @@ def run(args: argparse.Namespace) -> int:
     console = Console()
     spec = arm_from_args(args)
     level = _level(args, spec)
-    env = EnvConfig(prior=args.prior)
+    env = EnvConfig()
     if isinstance(level, TimePlant):
         env = dataclasses.replace(
             env,
+            prior=args.prior,
             control_period=level.control_period,
             observation=args.observation,
+            preview_steps=args.preview_steps,
             moving_target=args.moving_target,
             randomisation=RandomisationConfig() if args.randomise else None,
+            **prior_settings(args, spec, level.control_period),
         )
+    else:
+        env = dataclasses.replace(env, prior=args.prior)
     if args.num_envs is not None:
         env = dataclasses.replace(env, num_envs=args.num_envs)
     cfg = TrainConfig(env=env, total_env_steps=args.steps, seed=args.seed)

@@ -1,4 +1,5 @@
-"""Trained policies by the name the evaluation gives them: RRL (trained with the IK prior) and RL (from scratch)."""
+"""Trained policies by the name the evaluation gives them: RRL (trained with the PCC IK prior), RRL_FF_REDUCED and
+RRL_FF_INTEGRAL (residuals on a model-based controller in time) and RL (from scratch)."""
 
 from __future__ import annotations
 
@@ -8,20 +9,26 @@ from typing import TYPE_CHECKING
 
 from softarm_fem import ArmSpec
 from softarm_fem.errors import SoftarmInputError
-from validation.studies.evaluation.registry import RL, RRL
+from validation.studies.evaluation.registry import RL, RRL, RRL_FF_INTEGRAL, RRL_FF_REDUCED
 
 if TYPE_CHECKING:
     from training.policy import TrainedPolicy
 
 
+POLICY_NAMES = {"ik": RRL, "ff_reduced": RRL_FF_REDUCED, "ff_integral": RRL_FF_INTEGRAL, "none": RL}
+"""The learned controller a policy trained with each prior (`training.config.Prior`) is."""
+
+
 def policy_name(prior: str) -> str:
-    """The learned controller a policy trained with `prior` is: `RRL` for the IK prior, `RL` for a random guess."""
-    return RRL if prior == "ik" else RL
+    """The learned controller a policy trained with `prior` is (`POLICY_NAMES`): `RRL` for the PCC IK prior,
+    `RRL_FF_REDUCED` / `RRL_FF_INTEGRAL` for a residual on a model-based controller in time, `RL` for a random
+    guess."""
+    return POLICY_NAMES[prior]
 
 
 def load_policies(dirs: Iterable[str | Path], spec: ArmSpec) -> dict[str, TrainedPolicy]:
-    """{RRL: policy, RL: policy} from policy directories (`softarm train`), named by the prior each used, in the
-    order given.
+    """{name: policy} from policy directories (`softarm train`), each named by the prior it used (`policy_name`),
+    in the order given.
 
     Raises:
         ValueError: two directories hold policies of the same kind, or one was trained for another arm.
@@ -40,4 +47,4 @@ def load_policies(dirs: Iterable[str | Path], spec: ArmSpec) -> dict[str, Traine
     return out
 
 
-__all__ = ["load_policies", "policy_name"]
+__all__ = ["POLICY_NAMES", "load_policies", "policy_name"]

@@ -39,6 +39,8 @@ MPC = "mpc"
 JACOBIAN_CLOSED_LOOP = "jacobian_closed_loop"
 JACOBIAN_LOW_GAIN = "jacobian_low_gain"
 RRL = "rrl"
+RRL_FF_REDUCED = "rrl_ff_reduced"
+RRL_FF_INTEGRAL = "rrl_ff_integral"
 RL = "rl"
 
 CONTROLLERS: dict[str, ControllerInfo] = {
@@ -74,6 +76,20 @@ CONTROLLERS: dict[str, ControllerInfo] = {
             JACOBIAN_LOW_GAIN, False, "jacobian_closed_loop at the gain tuned on the dynamic reduced model", ("tuning",)
         ),
         ControllerInfo(RRL, True, "residual RL: a PPO policy on top of the PCC IK prior"),
+        ControllerInfo(
+            RRL_FF_REDUCED,
+            True,
+            "residual RL in time on ff_reduced: a PPO residual on the reduced model's feedforward with preview",
+            ("reduced",),
+            "reduced",
+        ),
+        ControllerInfo(
+            RRL_FF_INTEGRAL,
+            True,
+            "residual RL in time on ff_integral: a PPO residual on the feedforward + filtered integral feedback",
+            ("reduced",),
+            "reduced",
+        ),
         ControllerInfo(RL, True, "RL from scratch: a PPO policy from a seeded random guess", start="random"),
     )
 }
@@ -135,6 +151,8 @@ __all__ = [
     "MODEL_BASED",
     "RL",
     "RRL",
+    "RRL_FF_INTEGRAL",
+    "RRL_FF_REDUCED",
     "ControllerInfo",
     "check_controllers",
     "controller_help",

@@ -31,7 +31,8 @@ from softarm_fem.spec import ArmSpec
 from training.checkpoint import checkpoint_env_steps
 
 if TYPE_CHECKING:
-    from training.mdp import Tasks
+    from fidelity_levels.reduced_time import ReducedTimeModel
+    from training.mdp import ReachMDP, Tasks
     from training.policy import TrainedPolicy
 
 DEFAULT_THRESHOLD_MM = 5.0  # [mm] the precision whose env steps are measured
@@ -139,6 +140,47 @@ class _NoStaticMap:
         raise RuntimeError("the FE loop in time has no static forward map (fixed targets only)")
 
 
+class FEPlantInTime:
+    """The FE arm in time (`fidelity_levels.time_fe.TimeFEBatch`, every effect on) as the batch of arms that
+    `training.time_env.TimeEpisodes` steps: the training's own loop then runs on the lab's plant.
+
+    Args:
+        spec: the arm.
+        fe_settings: FE settings of every arm.
+        control_period: [s].
+        seed: sensor noise seed of the first arm (arm i: ``seed + i``).
+        dtype: what the tips are returned in (the MDP's state dtype); the FE computes in float64.
+    """
+
+    def __init__(
+        self, spec: ArmSpec, fe_settings: FESettings | None, control_period: float, seed: int, dtype: torch.dtype
+    ) -> None:
+        from fidelity_levels.time_fe import Effects, TimeFEBatch
+
+        self.control_period = float(control_period)
+        self.batch = TimeFEBatch(spec, fe_settings, Effects(), control_period=self.control_period)
+        self.seed, self.dtype = int(seed), dtype
+        self.tip = torch.zeros(0, 3, dtype=torch.float64)
+        self.true = np.zeros((0, 3))  # [m] the FE's true tips in float64
+
+    def _tensor(self, x: np.ndarray) -> torch.Tensor:
+        return torch.as_tensor(x, dtype=torch.float64).to(self.dtype)
+
+    def reset(self, pressures: torch.Tensor, payload: torch.Tensor, **_: Any) -> torch.Tensor:
+        """Every arm at rest at `pressures` (B, 6) [Pa] with `payload` (B,) [kg]; the measured tips (B, 3) [m]."""
+        p = pressures.double().cpu().numpy()
+        measured = self.batch.reset(p, payload.double().cpu().numpy(), self.seed + np.arange(len(p)))
+        self.true = np.stack([plant.last.tip for plant in self.batch.plants])
+        self.tip = self._tensor(self.true)
+        return self._tensor(measured)
+
+    def step(self, commands: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """One control period: (measured tips, true tips) (B, 3) [m]."""
+        measured, self.true = self.batch.step(commands.double().cpu().numpy())
+        self.tip = self._tensor(self.true)
+        return self._tensor(measured), self.tip
+
+
 def trained_period(policy: TrainedPolicy) -> float:
     """The control period [s] the policy was trained at.
 
@@ -162,17 +204,17 @@ def fe_time_mae(
     steps: int | None = None,
     fe_settings: FESettings | None = None,
     seed: int = 0,
+    level: ReducedTimeModel | None = None,
 ) -> float:
     """Mean final true-tip error [mm] of the policy with these actor weights over one episode per task on the FE
     arm in time.
 
-    Every effect is on (`fidelity_levels.time_fe.TimeFEBatch` at the policy's control period), each arm starts at
-    rest at its task's start pressures, and the loop is the training's (`training.time_env.TimeEpisodes`): the
-    policy sees the *measured* tip and the pressures it *commanded* (and, for the extended observation, its previous
-    applied action, the measured tip's motion over the last period and the fraction of the episode gone, at most 1),
-    its deterministic action changes the command through the MDP's action law, and the error is that of the *true*
-    tip. The targets are fixed (``tasks.targets``); the commanded pressures are held in the policy's training dtype
-    (``mdp.dtype``) and sent to the FE in float64, and the error is computed in float64 from the FE's tips.
+    The loop is the training's own (`training.time_env.TimeEpisodes`) with the FE arm in time as its plant
+    (`FEPlantInTime`: every effect on, at the policy's control period): each arm starts at rest at its task's start
+    pressures, the policy sees what it saw in training (the *measured* tip, the pressures it *commanded*, and for
+    the observations in time its previous applied action, the measured tip's motion, the time in the episode or the
+    reference ahead; a fixed target's reference holds), its deterministic action goes through the MDP's action law
+    (with a model-based prior, as a residual on that prior's command), and the error is that of the *true* tip.
 
     Args:
         policy: A `training.policy.TrainedPolicy` trained in time (its config and directory; its actor is unused).
@@ -182,45 +224,56 @@ def fe_time_mae(
         steps: Control steps; default the policy's episode length (0: the error at the start pressures).
         fe_settings: FE settings of every arm; default `FESettings()`.
         seed: Sensor noise seed of the first arm [-] (arm i: ``seed + i``).
+        level: The dynamic reduced model the policy was trained on: needed for a model-based prior (its static map
+            is what the prior inverts).
 
     Raises:
-        SoftarmInputError: a policy trained statically, or a negative `steps`.
+        SoftarmInputError: a policy trained statically, a negative `steps`, or a model-based prior without `level`.
         SolverNotConvergedError: an FE solve failed.
     """
-    from fidelity_levels.time_fe import Effects, TimeFEBatch
-    from training.mdp import TimeObservation
     from training.policy import actor_fn, build_actor
+    from training.time_env import TimeEpisodes
 
     period = trained_period(policy)
-    env = policy.config.env
-    steps = env.episode_length if steps is None else int(steps)
+    steps = policy.config.env.episode_length if steps is None else int(steps)
     if steps < 0:
         raise SoftarmInputError(f"steps {steps} must be >= 0")
-    mdp = policy.mdp(_NoStaticMap(), spec, control_period=period)
+    mdp = policy_time_mdp(policy, spec, level)
     actor = build_actor(policy.config)
     actor.load_state_dict(actor_state)
     act = actor_fn(actor.eval())
-    targets = tasks.targets.to(mdp.device, mdp.dtype)
-    payloads = tasks.payloads.to(mdp.device, mdp.dtype)
-    pressures = tasks.start_pressures.to(mdp.device, mdp.dtype)
-    n = len(targets)
-    batch = TimeFEBatch(spec, fe_settings, Effects(), control_period=period)
-    seeds = int(seed) + np.arange(n)
-    measured_np = batch.reset(pressures.double().cpu().numpy(), payloads.double().cpu().numpy(), seeds)
-    true_np = np.stack([plant.last.tip for plant in batch.plants])
-    measured = torch.as_tensor(measured_np, dtype=mdp.dtype, device=mdp.device)
-    timing = TimeObservation.start(measured)
+    plant = FEPlantInTime(spec, fe_settings, period, seed, mdp.dtype)
+    episodes = TimeEpisodes(plant, mdp, randomise=False)  # type: ignore[arg-type]
+    generator = torch.Generator().manual_seed(int(seed))
     with torch.inference_mode():
-        for k in range(steps):
-            actions = act(mdp.observe(measured, targets, payloads, pressures, timing))
-            pressures, applied, *_ = mdp.apply_action(pressures, actions)
-            measured_np, true_np = batch.step(pressures.double().cpu().numpy())
-            now = torch.as_tensor(measured_np, dtype=mdp.dtype, device=mdp.device)
-            timing = TimeObservation.after(applied, now, measured, k + 1, env.episode_length)
-            measured = now
+        episodes.start(tasks, generator, generator)
+        for _ in range(steps):
+            episodes.step(act(episodes.observe()))
     # the error in float64 from the FE's own tips (the targets as the MDP holds them)
-    errors = np.linalg.norm(targets.double().cpu().numpy() - true_np, axis=-1)  # [m]
+    errors = np.linalg.norm(episodes.targets.double().cpu().numpy() - plant.true, axis=-1)  # [m]
     return float(errors.mean()) * 1e3
+
+
+def policy_time_mdp(policy: TrainedPolicy, spec: ArmSpec, level: ReducedTimeModel | None = None) -> ReachMDP:
+    """The policy's MDP in time for a loop on another plant: without a forward map (fixed targets), or, for a
+    model-based prior, on `level` (whose static map that prior inverts).
+
+    Raises:
+        SoftarmInputError: a model-based prior without `level`.
+    """
+    env = policy.config.env
+    period = trained_period(policy)
+    mdp = policy.mdp(_NoStaticMap(), spec, control_period=period)  # checks the arm and the loop
+    if not env.residual_prior:
+        return mdp
+    if level is None:
+        raise SoftarmInputError(
+            f"policy {policy.directory} is a residual on {env.prior_label!r}, which inverts the dynamic reduced "
+            "model it was trained on: give that model (--reduced-time)"
+        )
+    from training.time_env import time_mdp
+
+    return time_mdp(level, env, spec, None, "cpu", None)
 
 
 def _iteration(path: Path) -> int:
@@ -238,10 +291,13 @@ def time_crossing(
     log: Callable[[str], None] | None = None,
     steps: int | None = None,
     seed: int = 0,
+    level: ReducedTimeModel | None = None,
 ) -> TimeCrossing:
     """The env steps at which a run trained in time first reaches `threshold_mm` on the FE arm in time
     (`time_crossings` for one threshold)."""
-    return time_crossings(directory, spec, (threshold_mm,), targets_per_payload, fe_settings, log, steps, seed)[0]
+    return time_crossings(directory, spec, (threshold_mm,), targets_per_payload, fe_settings, log, steps, seed, level)[
+        0
+    ]
 
 
 def time_crossings(
@@ -253,6 +309,7 @@ def time_crossings(
     log: Callable[[str], None] | None = None,
     steps: int | None = None,
     seed: int = 0,
+    level: ReducedTimeModel | None = None,
 ) -> list[TimeCrossing]:
     """The env steps at which a run trained in time first reaches each of `thresholds_mm` on the FE arm in time.
 
@@ -271,6 +328,7 @@ def time_crossings(
         log: Called with one line per checkpoint simulated.
         steps: Control steps per episode; default the policy's episode length.
         seed: Sensor noise seed (see `fe_time_mae`).
+        level: The dynamic reduced model the run trained on (needed for a model-based prior; see `fe_time_mae`).
 
     Returns:
         one `TimeCrossing` per threshold, in the order given.
@@ -302,7 +360,8 @@ def time_crossings(
     if not saved:
         raise SoftarmInputError(f"{directory} holds no saved checkpoint model_{{it}}.pt")
     cfg = dataclasses.replace(policy.config, eval_targets_per_payload=targets_per_payload)
-    held_out = held_out_tasks(policy.mdp(TaskwiseFE(spec, fe_settings), spec, control_period=period), cfg)
+    start = policy_time_mdp(policy, spec, level).prior  # the episodes' start: the prior's (None for RL)
+    held_out = held_out_tasks(policy.mdp(TaskwiseFE(spec, fe_settings), spec, start, control_period=period), cfg)
     tasks = Tasks(held_out.targets, held_out.payloads, held_out.start_pressures)  # fixed targets
     by_steps = {checkpoint_env_steps(it, policy.config.steps_per_iteration): (it, path) for it, path in saved}
     known: dict[int, float] = {}
@@ -312,7 +371,7 @@ def time_crossings(
             return known[env_steps]
         it, path = by_steps[env_steps]
         state = load_tensors(path)["actor_state_dict"]  # tensors only: rsl-rl's own files
-        mae = fe_time_mae(policy, state, spec, tasks, steps, fe_settings, seed)
+        mae = fe_time_mae(policy, state, spec, tasks, steps, fe_settings, seed, level)
         if log is not None:
             log(f"  {directory.name}: checkpoint {it} ({env_steps} env steps) on the FE arm in time: {mae:.2f} mm")
         known[env_steps] = mae
@@ -329,9 +388,11 @@ def time_crossings(
 __all__ = [
     "DEFAULT_THRESHOLD_MM",
     "CheckpointTimeMAE",
+    "FEPlantInTime",
     "TimeCrossing",
     "bisect_crossing",
     "fe_time_mae",
+    "policy_time_mdp",
     "time_crossing",
     "time_crossings",
     "trained_period",

@@ -7,6 +7,7 @@ from __future__ import annotations
 import pytest
 
 from softarm_fem.errors import SoftarmInputError
+from training.config import PRIORS
 from validation.studies.evaluation.in_time.controllers import BASELINES, BUILDERS, TIME_CONTROLLERS
 from validation.studies.evaluation.policies import policy_name
 from validation.studies.evaluation.registry import (
@@ -45,7 +46,8 @@ def test_model_based_and_learned_partition_the_names():
     assert LEARNED == tuple(n for n in CONTROLLER_NAMES if n in LEARNED)
     assert all(not CONTROLLERS[n].learned for n in MODEL_BASED) and all(CONTROLLERS[n].learned for n in LEARNED)
     assert {IK_OPEN_LOOP, JACOBIAN_CLOSED_LOOP} <= set(MODEL_BASED) and {RRL, RL} <= set(LEARNED)
-    assert {policy_name("ik"), policy_name("none")} == set(LEARNED)  # a trained policy is named by its prior
+    # a trained policy is named by its prior, one name per prior
+    assert {policy_name(p) for p in PRIORS} == set(LEARNED) and len(PRIORS) == len(LEARNED)
 
 
 def test_check_controllers_keeps_the_order_given():

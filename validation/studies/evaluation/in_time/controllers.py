@@ -11,7 +11,10 @@ holds for one control period. None of them ever sees the true tip.
   measured) with J the PCC Jacobian per unit action, through the MDP's action law (each chamber moves at most one action
   scale per period, clipped to the pressure bounds);
 - `rrl` / `rl`: a trained policy on `ReachMDP.observe(measured, target, payload, commanded pressures)`, through
-  the same action law and the same MDP (dtype, scales) as in training.
+  the same action law and the same MDP (dtype, scales) as in training;
+- `rrl_ff_reduced` / `rrl_ff_integral`: a trained residual on a model-based controller in time (ff_reduced, or
+  ff_integral, at the lead and gains the policy was trained with): the command is the prior's plus the policy's
+  action times the action scale.
 
 `time_controller` builds one in a worker process through `BUILDERS`, the one table from registry name to builder:
 adding a controller in time is its entry in `validation.studies.evaluation.registry` and its builder in that table.
@@ -31,6 +34,9 @@ import numpy as np
 import torch
 
 from controllers import Controller, ControllerStart, Observation
+from controllers.feedforward import Feedforward, FeedforwardConfig, default_lead
+from controllers.integral import FeedforwardIntegral, IntegralConfig
+from controllers.inverse import LevelInverse
 from fidelity_levels import PCCModel
 from fidelity_levels.ik import level_tip_jacobian
 from softarm_fem import ArmSpec
@@ -43,7 +49,8 @@ from validation.studies.evaluation.in_time.model_based import (
     build_ff_reduced,
     build_mpc,
 )
-from validation.studies.evaluation.in_time.models import ControllerModels, pcc_model
+from validation.studies.evaluation.in_time.models import ControllerModels, pcc_model, reduced_model
+from validation.studies.evaluation.policies import policy_name
 from validation.studies.evaluation.registry import (
     CONTROLLER_NAMES,
     FF_INTEGRAL,
@@ -56,6 +63,8 @@ from validation.studies.evaluation.registry import (
     MPC,
     RL,
     RRL,
+    RRL_FF_INTEGRAL,
+    RRL_FF_REDUCED,
     check_controllers,
 )
 from validation.studies.evaluation.static.controllers import DEFAULT_DAMPING, dls_actions
@@ -199,22 +208,36 @@ class JacobianLoop:
 
 
 class PolicyController:
-    """A trained policy's decisions (`Controller`); for the extended observation it keeps the last applied action
-    and reading, and the time in the episode saturates at the training episode's end (an evaluation may run
-    longer)."""
+    """A trained policy's decisions (`Controller`), through the action law and the observation of its training MDP.
 
-    preview = 0
+    For the observations in time it keeps the last applied action and reading (the time in the episode saturates at
+    the training episode's end: an evaluation may run longer); for the preview observation it reads the reference
+    over the policy's preview. With a model-based prior it runs that prior controller itself (`residual_prior`: the
+    evaluation's own ff_reduced or ff_integral at the policy's lead and gains) and adds the policy's action to its
+    command as a residual (so a zero residual decides exactly as the prior).
 
-    def __init__(self, name: str, policy: TrainedPolicy, mdp: ReachMDP) -> None:
+    Args:
+        name: the registry name.
+        policy: the trained policy.
+        mdp: its training MDP (`policy_mdp`).
+        prior: the model-based prior controller of a residual policy (None for the PCC IK prior and for RL).
+    """
+
+    def __init__(self, name: str, policy: TrainedPolicy, mdp: ReachMDP, prior: Controller | None = None) -> None:
         self.name = name
         self.policy = policy
         self.mdp = mdp
+        self.prior = prior
+        env = mdp.cfg
+        self.preview = max(env.preview_steps if env.observation == "preview" else 0, prior.preview if prior else 0)
         self._timing: TimeObservation | None = None
         self._last: torch.Tensor | None = None
         self._steps = 0
 
     def reset(self, start: ControllerStart) -> None:
         self._timing, self._last, self._steps = None, None, 0
+        if self.prior is not None:
+            self.prior.reset(start)
 
     @torch.inference_mode()
     def decide(self, observation: Observation) -> np.ndarray:
@@ -230,7 +253,13 @@ class PolicyController:
             timing = TimeObservation.after(
                 self._timing.previous_action, tip, self._last, self._steps, mdp.cfg.episode_length
             )
-        new, applied, *_ = mdp.apply_action(p, self.policy(mdp.observe(tip, tgt, m, p, timing)))
+        base = p
+        if self.prior is not None:
+            base = torch.as_tensor(self.prior.decide(observation), dtype=torch.float64).reshape(1, 6)
+        preview = torch.as_tensor(observation.preview, dtype=mdp.dtype)[None]
+        timing = dataclasses.replace(timing, preview=preview, prior_command=base if self.prior is not None else None)
+        action = self.policy(mdp.observe(tip, tgt, m, p, timing))
+        new, applied, *_ = mdp.apply_action(base.to(mdp.dtype), action)
         self._timing = TimeObservation(applied, timing.displacement, timing.elapsed)
         self._last, self._steps = tip, self._steps + 1
         return new[0].double().numpy()
@@ -249,8 +278,32 @@ def _build_policy(inputs: ControllerInputs) -> tuple[Controller, torch.dtype]:
     if inputs.policy_dir is None:
         raise SoftarmInputError(f"controller '{inputs.name}' needs a policy directory (softarm train)")
     policy = cached_policy(inputs.policy_dir, inputs.spec)
+    env = policy.config.env
+    if policy_name(env.prior) != inputs.name:
+        raise SoftarmInputError(
+            f"policy {policy.directory} was trained on the prior {env.prior_label!r} (controller "
+            f"'{policy_name(env.prior)}'); controller '{inputs.name}' would run it on another: evaluate it as "
+            f"'{policy_name(env.prior)}'"
+        )
     mdp = policy_mdp(policy, inputs.spec, inputs.control_period)
-    return PolicyController(inputs.name, policy, mdp), mdp.dtype
+    return PolicyController(inputs.name, policy, mdp, residual_prior(inputs, env)), mdp.dtype
+
+
+def residual_prior(inputs: ControllerInputs, env: EnvConfig) -> Controller | None:
+    """The evaluation's own model-based controller under a residual policy trained with `env`: ff_reduced at the
+    policy's lead, or ff_integral at its lead, gain and filter length (the ones it was trained on, whatever the
+    evaluation's tuning says); None for the PCC IK prior and for RL."""
+    if not env.residual_prior:
+        return None
+    model = reduced_model(inputs.models.need("reduced", inputs.name), inputs.spec)
+    period = inputs.control_period
+    lead = default_lead(inputs.spec, period) if env.prior_lead is None else env.prior_lead
+    ff = Feedforward(FF_REDUCED, LevelInverse(model, continuation=True), inputs.spec, period, FeedforwardConfig(lead))
+    if env.prior == "ff_reduced":
+        return ff
+    assert env.prior_gain is not None  # EnvConfig refuses ff_integral without it
+    config = IntegralConfig(gain=env.prior_gain, filter_length=env.prior_filter_length)
+    return FeedforwardIntegral(FF_INTEGRAL, ff, inputs.spec, config)
 
 
 def _build_jacobian_low_gain(inputs: ControllerInputs) -> tuple[Controller, torch.dtype]:
@@ -268,6 +321,8 @@ BUILDERS: dict[str, TimeControllerBuilder] = {
     JACOBIAN_CLOSED_LOOP: _build_jacobian_loop,
     JACOBIAN_LOW_GAIN: _build_jacobian_low_gain,
     RRL: _build_policy,
+    RRL_FF_REDUCED: _build_policy,
+    RRL_FF_INTEGRAL: _build_policy,
     RL: _build_policy,
 }
 """The builder of each controller in time, by registry name: the one table `time_controller` dispatches through."""
