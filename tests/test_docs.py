@@ -67,3 +67,22 @@ def test_the_link_check_sees_links_and_images(tmp_path):
     page = tmp_path / "page.md"
     page.write_text("[a](a.md) ![b](figures/b.png) [web](https://x.org/y) [here](#top)\n```\n[c](not-a-link.md)\n```\n")
     assert _relative_links(page) == ["a.md", "figures/b.png"]
+
+
+RESIDUAL_JSON = DOCS / "residual_in_time.json"
+
+
+@pytest.mark.skipif(not RESIDUAL_JSON.is_file(), reason="no residual-RL study in time published in docs/")
+def test_the_residual_page_and_the_readme_are_what_the_residual_json_gives():
+    import importlib.util
+    import json
+
+    spec = importlib.util.spec_from_file_location("residual_in_time", DOCS / "studies" / "residual_in_time.py")
+    assert spec is not None and spec.loader is not None
+    study = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(study)
+    doc = json.loads(RESIDUAL_JSON.read_text())
+    page, readme = (DOCS / "residual_in_time.md").read_text(), README.read_text()
+    again = "run python docs/studies/residual_in_time.py --page docs/residual_in_time.md --readme README.md"
+    assert study.splice(page, study.BEGIN, study.END, study.page(doc)) == page, f"stale: {again}"
+    assert study.splice(readme, study.README_BEGIN, study.README_END, study.readme(doc)) == readme, f"stale: {again}"

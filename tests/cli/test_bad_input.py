@@ -58,6 +58,12 @@ def write(tmp_path: Path, text: str | bytes, name: str = "arm.toml") -> str:
         (["train", "--num-envs", "0"], "argument --num-envs: 0 must be an integer >= 1"),
         (["train", "--steps", "-5"], "argument --steps: -5 must be an integer >= 1"),
         (["train", "--stop-at-mm", "nan"], "argument --stop-at-mm: nan is not a finite number [mm]"),
+        (["train", "--preview-steps", "0"], "argument --preview-steps: 0 must be an integer >= 1"),
+        (
+            ["train", "--level", "pcc", "--prior", "ff_reduced"],
+            "--prior ff_reduced belong to the MDP in time: add --level",
+        ),
+        (["train", "--level", "pcc", "--observation", "preview"], "--observation preview belong to the MDP in time"),
         (["info", "--threads", "1_0"], "argument --threads: '1_0' is not an integer"),
         (["evaluate", "--points", "100000000"], "points 100000000 must be an integer in [1, 1000]"),
         (["train", "--device", "gpu"], "--device 'gpu' is not cpu, cuda or cuda:N"),

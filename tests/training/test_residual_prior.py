@@ -17,11 +17,12 @@ from controllers import ControllerStart, Observation, preview_window
 from controllers.feedforward import Feedforward, default_lead
 from controllers.integral import FeedforwardIntegral, IntegralConfig
 from controllers.inverse import LevelInverse
+from controllers.tuning import RateTuning
 from fidelity_levels.reduced import ReducedModel
 from fidelity_levels.reduced_time import ModalLaw, ReducedTimeConfig, ReducedTimeModel
 from softarm_fem.errors import SoftarmInputError
 from tests.factories import tiny_time_train_config
-from training.config import EnvConfig
+from training.config import EnvConfig, with_prior
 from training.feedforward_prior import FeedforwardPrior, IntegralPrior, lead_targets
 from training.policy import load_policy
 from training.runner import train
@@ -213,6 +214,16 @@ def test_the_configs_refuse_what_does_not_fit():
         dataclasses.replace(RESIDUAL, prior="ff_integral")
     with pytest.raises(SoftarmInputError, match=r"prior_filter_length = 101 control periods must be within"):
         dataclasses.replace(RESIDUAL, prior="ff_integral", prior_gain=1.0, prior_filter_length=101)
+    with pytest.raises(
+        SoftarmInputError, match="prior 'ff_integral' needs its gain and filter length from softarm tune"
+    ):
+        with_prior(RESIDUAL, "ff_integral", None)
+    rate = RateTuning(
+        control_hz=10.0, lead=0.12, first_mode_hz=1.08, filter_length=9, integral_gain_limit=4.28, integral_gain=2.14,
+        jacobian_gain_limit=0.043, jacobian_gain=0.022, gain_margin=2.0, phase_margin_deg=39.0, mpc_horizon=1.0,
+    )  # fmt: skip
+    tuned = with_prior(RESIDUAL, "ff_integral", rate)
+    assert (tuned.prior_lead, tuned.prior_gain, tuned.prior_filter_length) == (0.12, 2.14, 9)
     assert dataclasses.replace(RESIDUAL, prior="none").obs_dim == 22 + 3 * RESIDUAL.preview_steps  # no prior command
 
 

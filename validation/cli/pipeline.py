@@ -10,8 +10,7 @@ from validation.cli._common import add_arm_option, arm_from_args, console
 from validation.cli.train import check_device
 from validation.defaults import OUT_DIR
 from validation.pipeline import Pipeline, PipelineConfig
-from validation.pipeline.variants import REDUCED, TIME, TIME_RAND
-from validation.studies.evaluation.registry import RRL
+from validation.pipeline.variants import REDUCED, TIME, TIME_PRIOR, TIME_RAND
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -62,10 +61,15 @@ def run(args: argparse.Namespace) -> int:
 
 
 def time_verdict(ladder: list[dict]) -> str:
-    """One line: RRL's MAE range on the FE in time by training level (moving targets, 0-300 g)."""
+    """One line: RRL's MAE range on the FE in time by training level and prior (moving targets, 0-300 g)."""
     parts = []
-    for variant, label in ((REDUCED, "static"), (TIME, "in time"), (TIME_RAND, "in time, randomised")):
-        cell = (variant.level, variant.randomised, RRL, "fem_time")
+    for variant, label in (
+        (REDUCED, "static"),
+        (TIME, "in time"),
+        (TIME_RAND, "in time, randomised"),
+        (TIME_PRIOR, "in time on ff_integral"),
+    ):
+        cell = (variant.level, variant.randomised, variant.controllers[0], "fem_time")
         mae = [r["mae_mm"] for r in ladder if (r["train_level"], r["randomised"], r["policy"], r["eval_plant"])
                == cell and r["mae_mm"] is not None]  # fmt: skip
         if mae:

@@ -18,6 +18,7 @@ from validation.cli._common import add_arm_option, add_json_option, arm_from_arg
 from validation.defaults import REDUCED_ARTIFACT, REDUCED_TIME_ARTIFACT, TUNING_DEFAULT
 
 if TYPE_CHECKING:  # imported lazily at run time (the levels and the trainer are heavy)
+    from controllers.tuning import RateTuning
     from softarm_fem.spec import ArmSpec
     from training.runner import TrainLevel
 
@@ -138,32 +139,23 @@ def _level(args: argparse.Namespace, spec: ArmSpec) -> TrainLevel:
     return make_level(args.level, spec, args.reduced)
 
 
-def prior_settings(args: argparse.Namespace, spec: ArmSpec, period: float) -> dict[str, float | int]:
-    """The EnvConfig fields of a model-based prior from the tuning (`softarm tune`) at the loop's rate: its lead,
-    and for ff_integral its integral gain and filter length; {} for the other priors.
+def prior_tuning(args: argparse.Namespace, spec: ArmSpec, period: float) -> RateTuning | None:
+    """The tuning (`softarm tune`) at the loop's rate for a model-based prior: `--tuning`, else the default file
+    where it exists; None for the other priors (and for ff_reduced without a tuning: the arm's lag is its lead).
 
     Raises:
-        SoftarmInputError: ff_integral without a tuning file, or a tuning file that is missing.
+        SoftarmInputError: a `--tuning` file that is missing.
     """
     from controllers.tuning import Tuning
 
     if args.prior not in MODEL_BASED_PRIORS:
-        return {}
+        return None
     path = args.tuning if args.tuning is not None else (TUNING_DEFAULT if TUNING_DEFAULT.exists() else None)
     if path is None:
-        if args.prior == "ff_integral":
-            raise SoftarmInputError(
-                f"--prior ff_integral needs its gain and filter length from softarm tune: pass --tuning FILE (no "
-                f"{TUNING_DEFAULT})"
-            )
-        return {}
+        return None
     if not Path(path).is_file():
         raise SoftarmInputError(f"--tuning {path} does not exist (softarm tune writes it)")
-    rate = Tuning.load(path, spec).at(1.0 / period)
-    out: dict[str, float | int] = {"prior_lead": rate.lead}
-    if args.prior == "ff_integral":
-        out.update(prior_gain=rate.integral_gain, prior_filter_length=rate.filter_length)
-    return out
+    return Tuning.load(path, spec).at(1.0 / period)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -174,7 +166,7 @@ def run(args: argparse.Namespace) -> int:
 
     from fidelity_levels import TimePlant
     from softarm_fem.provenance import write_json
-    from training.config import RandomisationConfig, TrainConfig
+    from training.config import RandomisationConfig, TrainConfig, with_prior
     from training.runner import train
 
     check_device(args.device)
@@ -183,19 +175,23 @@ def run(args: argparse.Namespace) -> int:
     spec = arm_from_args(args)
     level = _level(args, spec)
     env = EnvConfig()
+    rate = None
     if isinstance(level, TimePlant):
         env = dataclasses.replace(
             env,
-            prior=args.prior,
             control_period=level.control_period,
             observation=args.observation,
             preview_steps=args.preview_steps,
             moving_target=args.moving_target,
             randomisation=RandomisationConfig() if args.randomise else None,
-            **prior_settings(args, spec, level.control_period),
         )
-    else:
-        env = dataclasses.replace(env, prior=args.prior)
+        rate = prior_tuning(args, spec, level.control_period)
+    if args.prior == "ff_integral" and rate is None:
+        raise SoftarmInputError(
+            f"--prior ff_integral needs its gain and filter length from softarm tune: pass --tuning FILE (no "
+            f"{TUNING_DEFAULT})"
+        )
+    env = with_prior(env, args.prior, rate)
     if args.num_envs is not None:
         env = dataclasses.replace(env, num_envs=args.num_envs)
     cfg = TrainConfig(env=env, total_env_steps=args.steps, seed=args.seed)

@@ -10,6 +10,7 @@ from collections.abc import Iterable
 from typing import Any
 
 from validation import paper
+from validation.studies.evaluation.registry import MODEL_BASED, RRL_FF_INTEGRAL
 
 TARGET_TIME_MAE_MM = 2.0
 """[mm] RRL trained on the dynamic reduced model, on the FE in time, at every payload on both trajectories."""
@@ -17,6 +18,10 @@ TARGET_TIME_GAP_MM = 0.5
 """[mm] its sim-to-sim gap in time."""
 TARGET_PIPELINE_MIN = 30.0
 """[min] the full pipeline on 2 cores."""
+TARGET_PRIOR_MAE_MM = 1.5
+"""[mm] RRL on the model-based prior, on the FE in time, at every payload on both trajectories."""
+TARGET_PRIOR_GAIN = 0.25
+"""[-] ... and at least this fraction below the best model-based controller of the same cell."""
 
 _LEVEL_LABELS = {
     ("pcc", False): "PCC (static)",
@@ -51,7 +56,7 @@ def ladder_section(summary: Any) -> list[str]:
         "policy's own training level, on the same targets.",
         "",
     ]
-    header = ["trained on", "policy"]
+    header = ["trained on", "policy", "prior / observation"]
     header += [f"{t} {p}" for t in trajectories for p in ("fem_static", "fem_time")]
     header += ["gap in time [mm]"]
     body = []
@@ -71,7 +76,12 @@ def ladder_section(summary: Any) -> list[str]:
         gap = [
             g["gap_mm"] for g in gaps if (g["train_level"], g["randomised"], g["policy"]) == (level, randomised, policy)
         ]
-        body.append([_LEVEL_LABELS.get((level, randomised), str(level)), policy, *cells, _signed_range(gap)])
+        how = next(
+            (f"{r['prior']} / {r['observation']}" for r in rows
+             if (r["train_level"], r["randomised"], r["policy"]) == (level, randomised, policy) and r.get("prior")),
+            "–",
+        )  # fmt: skip
+        body.append([_LEVEL_LABELS.get((level, randomised), str(level)), policy, how, *cells, _signed_range(gap)])
     lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     lines += ["| " + " | ".join(row) + " |" for row in body]
     return [*lines, "", *time_targets(summary), ""]
@@ -116,6 +126,7 @@ def time_targets(summary: Any) -> list[str]:
     if gaps:
         verdict = "met" if max(gaps) <= TARGET_TIME_GAP_MM else "MISSED"
         out.append(f"- its sim-to-sim gap in time ≤ {TARGET_TIME_GAP_MM:g} mm: {verdict} (largest {max(gaps):.2f} mm).")
+    out += _prior_targets(rows)
     eff = summary.efficiency_time
     if eff:
         out.append(_efficiency_line(eff))
@@ -131,6 +142,41 @@ def time_targets(summary: Any) -> list[str]:
         verdict = "met" if minutes <= TARGET_PIPELINE_MIN else "MISSED"
         out.append(f"- full pipeline ≤ {TARGET_PIPELINE_MIN:g} min on 2 cores: {verdict} ({minutes:.1f} min).")
     return out
+
+
+def residual_versus_best(
+    rows: list[dict[str, Any]], key: tuple[str | None, bool, str]
+) -> list[tuple[str, float, float, str]]:
+    """Per (trajectory, payload) cell on the FE in time: (trajectory, the residual policy `key`'s MAE, the best
+    model-based controller's MAE, its name), [mm]; the cells where both ran."""
+    cells: dict[tuple[str, float], list[tuple[float, str]]] = {}
+    for r in rows:
+        if r["eval_plant"] == "fem_time" and r["policy"] in MODEL_BASED and r["mae_mm"] is not None:
+            cells.setdefault((r["trajectory"], r["payload_g"]), []).append((r["mae_mm"], r["policy"]))
+    out = []
+    for r in rows:
+        if (r["train_level"], r["randomised"], r["policy"], r["eval_plant"]) == (*key, "fem_time"):
+            best = min(cells.get((r["trajectory"], r["payload_g"]), []), default=None)
+            if best is not None and r["mae_mm"] is not None:
+                out.append((r["trajectory"], r["mae_mm"], best[0], best[1]))
+    return out
+
+
+def _prior_targets(rows: list[dict[str, Any]]) -> list[str]:
+    """RRL on the model-based prior: its MAE target, and its margin on the best model-based controller per cell."""
+    pairs = residual_versus_best(rows, ("reduced_time", False, RRL_FF_INTEGRAL))
+    if not pairs:
+        return []
+    worst = max(a for _, a, _, _ in pairs)
+    margin = min(1.0 - a / b for _, a, b, _ in pairs)  # the smallest relative improvement over a cell's best
+    return [
+        f"- RRL in time on the model-based prior ff_integral, on the FE in time ≤ {TARGET_PRIOR_MAE_MM:g} mm at "
+        f"every payload on both trajectories: {'met' if worst <= TARGET_PRIOR_MAE_MM else 'MISSED'} (worst "
+        f"{worst:.2f} mm).",
+        f"- ... and ≥ {100 * TARGET_PRIOR_GAIN:.0f} % below the best model-based controller of the same cell: "
+        f"{'met' if margin >= TARGET_PRIOR_GAIN else 'MISSED'} (smallest margin {100 * margin:+.0f} %; negative: "
+        "worse than that controller).",
+    ]
 
 
 def _paired_better(rows: list[dict[str, Any]]) -> bool:
@@ -172,9 +218,28 @@ def _efficiency_line(eff: dict[str, Any]) -> str:
         return f"not measurable {detail}"
 
     line = f"- RRL reaches 5 mm on the FE in time in ≤ {target:g} of RL's env steps: {verdict('5mm')}."
+    if "rrl_steps_to_2mm" in eff:
+        line += f" At 2 mm: {verdict('2mm')}."
     if "rrl_steps_to_10mm" in eff:
         line += f" At 10 mm: {verdict('10mm')}."
+    for k in ("5mm", "2mm"):
+        name = "rrl_ff_integral"
+        if f"{name}_steps_to_{k}" in eff:
+            ratio = eff.get(f"ratio_interval_{k}_{name}")
+            interval = eff[f"{name}_steps_to_{k}"]
+            reached = "not within its budget" if interval is None else f"in {interval[0]:,}–{interval[1]:,} steps"
+            share = "" if ratio is None else f", ratio to RL {ratio[0]:.3f}–{ratio[1]:.3f}"
+            line += f" RRL on ff_integral reaches {k[:-2]} mm {reached}{share}."
     return line
 
 
-__all__ = ["TARGET_PIPELINE_MIN", "TARGET_TIME_GAP_MM", "TARGET_TIME_MAE_MM", "ladder_section", "time_targets"]
+__all__ = [
+    "TARGET_PIPELINE_MIN",
+    "TARGET_PRIOR_GAIN",
+    "TARGET_PRIOR_MAE_MM",
+    "TARGET_TIME_GAP_MM",
+    "TARGET_TIME_MAE_MM",
+    "ladder_section",
+    "residual_versus_best",
+    "time_targets",
+]

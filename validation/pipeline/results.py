@@ -278,11 +278,28 @@ class PipelineSummary:
             versions=data["versions"],
             time_evaluation=data.get("time_evaluation", {}),
             calibration_time=data.get("calibration_time", {}),
-            ladder=data.get("ladder", []),
+            ladder=[_ladder_row(r) for r in data.get("ladder", [])],
             gap_time_mm=data.get("gap_time_mm", []),
             efficiency_time=data.get("efficiency_time", {}),
             identification=data.get("identification", {}),
         )
+
+
+_BEFORE_PRIORS = {"rrl": "pcc_ik", "rl": "none"}
+"""The prior of each learned ladder row of a summary written before rows recorded it (all observed the paper's 13)."""
+
+
+def _ladder_row(row: dict[str, Any]) -> dict[str, Any]:
+    """A ladder row with its `prior` and `observation`: as recorded, or for a summary written before they were, what
+    they were then (RRL on the PCC IK and RL from scratch, the paper's observation; None for the model-based)."""
+    if "prior" in row and "observation" in row:
+        return row
+    learned = row.get("train_level") is not None
+    return {
+        **row,
+        "prior": _BEFORE_PRIORS.get(row["policy"]) if learned else None,
+        "observation": "paper" if learned else None,
+    }
 
 
 __all__ = [

@@ -12,10 +12,18 @@ from typing import Any
 
 import numpy as np
 
-from validation.pipeline.report_ladder import TARGET_TIME_MAE_MM
+from validation.pipeline.report_ladder import TARGET_TIME_MAE_MM, residual_versus_best
 from validation.pipeline.report_tables import markdown_table, paper_values, tracking_rows, value_range
 from validation.pipeline.results import PipelineSummary
-from validation.studies.evaluation.registry import IK_OPEN_LOOP, JACOBIAN_CLOSED_LOOP, RL, RRL
+from validation.studies.evaluation.registry import (
+    FF_INTEGRAL,
+    IK_OPEN_LOOP,
+    JACOBIAN_CLOSED_LOOP,
+    MPC,
+    RL,
+    RRL,
+    RRL_FF_INTEGRAL,
+)
 from validation.studies.verification.model_form import ModelFormRow
 
 LadderKey = tuple[str | None, bool, str]
@@ -28,6 +36,10 @@ GLANCE_ROWS: tuple[tuple[str, str | None, LadderKey], ...] = (
     ("RRL, trained on the reduced model", RRL, ("reduced", False, RRL)),
     ("RRL, trained in time", None, ("reduced_time", False, RRL)),
     ("RRL, trained in time, randomised", None, ("reduced_time", True, RRL)),
+    ("ff_integral (model-based, tuned on the reduced model)", None, (None, False, FF_INTEGRAL)),
+    ("MPC (model-based, on the dynamic reduced model)", None, (None, False, MPC)),
+    ("RRL on ff_integral, trained in time", None, ("reduced_time", False, RRL_FF_INTEGRAL)),
+    ("RRL on ff_integral, trained in time, randomised", None, ("reduced_time", True, RRL_FF_INTEGRAL)),
 )
 """The headline table's rows: label, Table 1 controller (None: not in Table 1) and ladder group."""
 
@@ -78,7 +90,8 @@ def glance_table(summary: PipelineSummary) -> list[str]:
         ]
         published = [_cells(paper_values(controller, t)) if controller else "—" for t in trajectories]
         in_time = [_cells(_ladder_mae(summary.ladder, key, "fem_time", t)) for t in trajectories]
-        body.append([label, *static, *published, *in_time])
+        if controller or any(c != "—" for c in in_time):  # a row the summary has no run of is left out
+            body.append([label, *static, *published, *in_time])
     payloads = sorted({r.payload_g for r in summary.table1} | {r["payload_g"] for r in summary.ladder})
     return [
         *markdown_table(header, body),
@@ -280,11 +293,32 @@ def ladder_findings(summary: PipelineSummary) -> list[str]:
             f"- Domain randomisation {change} RRL's worst case on the FE in time ({max(timed):.1f} mm without, "
             f"{max(randomised):.1f} mm with)."
         )
-    if max(timed) > TARGET_TIME_MAE_MM:
+    out += _prior_findings(rows)
+    paper_obs = any(r.get("observation") == "paper" for r in rows if (r["train_level"], r["policy"]) == key[::2])
+    if max(timed) > TARGET_TIME_MAE_MM and paper_obs:
         out.append(
             "- The paper's observation says where the target is, not where it is going: on a moving target a "
             "policy can only follow it."
         )
+    return out
+
+
+def _prior_findings(rows: list[dict[str, Any]]) -> list[str]:
+    """RRL on the model-based prior against that prior and against the best model-based controller per cell."""
+    key = ("reduced_time", False, RRL_FF_INTEGRAL)
+    mine = _ladder_mae(rows, key, "fem_time")
+    pairs = residual_versus_best(rows, key)
+    if not mine or not pairs:
+        return []
+    prior = _ladder_mae(rows, (None, False, FF_INTEGRAL), "fem_time")
+    change = [100.0 * (a / b - 1.0) for _, a, b, _ in pairs]
+    best = sorted({name for *_, name in pairs})
+    out = [
+        f"- RRL trained in time on the ff_integral prior tracks within {value_range(mine)} on the FE in time"
+        + (f" (its prior alone: {value_range(prior)})" if prior else "")
+        + f"; against the best model-based controller of each cell ({', '.join(best)}) it is "
+        f"{min(change):+.0f} % to {max(change):+.0f} %."
+    ]
     return out
 
 

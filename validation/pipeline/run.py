@@ -47,7 +47,7 @@ from validation.pipeline.stages_static import (
     validate_stage,
     verify_stage,
 )
-from validation.pipeline.variants import LADDER_VARIANTS, REDUCED, TIME, Variant
+from validation.pipeline.variants import LADDER_VARIANTS, REDUCED, TIME, TIME_PRIOR, Variant
 from validation.studies.evaluation.policies import policy_name
 
 
@@ -106,13 +106,19 @@ class Pipeline:
                 return str(time_cal["artifact"]) if v.in_time else cal.artifact
 
             seed = ctx.config.seeds[0]
-            more = {v: {p: train_stage(ctx, artifact(v), p, seed, v) for p in PRIORS} for v in LADDER_VARIANTS}
+            tuned = None if models is None else models.tuning
+            # RRL on a model-based prior needs that controller's tuning (off with `time_model_based`)
+            variants = [v for v in LADDER_VARIANTS if tuned is not None or not v.model_based_prior]
+            more = {v: {p: train_stage(ctx, artifact(v), p, seed, v, tuned) for p in v.priors} for v in variants}
             groups = {REDUCED: ladder_variant_stage(ctx, REDUCED, artifact(REDUCED), first, in_time)}
             for v, rs in more.items():
                 dirs = {policy_name(p): r.directory for p, r in rs.items()}
-                groups[v] = ladder_variant_stage(ctx, v, artifact(v), dirs, in_time)
+                groups[v] = ladder_variant_stage(ctx, v, artifact(v), dirs, in_time, models)
             ladder, gaps = ladder_stage(ctx, groups)
-            efficiency_time = efficiency_in_time_stage(ctx, more[TIME])
+            # the paper's prior, RL from scratch and (where trained) the model-based prior, on the same observation
+            efficiency_time = efficiency_in_time_stage(
+                ctx, {**more[TIME], **more.get(TIME_PRIOR, {})}, str(time_cal["artifact"])
+            )
         ctx.log("[efficiency] checkpoints of every run on the FE model ...")
         fe_curves: dict[str, list[FECurve]] = {p: [fe_curve_stage(ctx, r) for r in rs] for p, rs in runs.items()}
         summary = PipelineSummary(

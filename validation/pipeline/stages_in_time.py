@@ -210,7 +210,12 @@ def _animate_best(
 
 
 def ladder_variant_stage(
-    ctx: PipelineContext, variant: Variant, artifact: str, dirs: Mapping[str, str], in_time: Mapping[str, Any]
+    ctx: PipelineContext,
+    variant: Variant,
+    artifact: str,
+    dirs: Mapping[str, str],
+    in_time: Mapping[str, Any],
+    models: ControllerModels | None = None,
 ) -> dict[str, Any]:
     """One row group of the fidelity ladder: the variant's policies on both FE plants (moving targets at the arm's
     rate; for the paper's variant `in_time`, the evaluation in time, already holds them), and on their own
@@ -222,14 +227,20 @@ def ladder_variant_stage(
         artifact: the calibrated artifact of its level (the static one for a static level).
         dirs: its policies, policy name -> directory.
         in_time: the evaluation in time's JSON (`evaluate_in_time_stage`).
+        models: the calibrated models and tuning (a residual on a model-based prior runs on that controller).
     """
     from validation.studies.evaluation.in_time.run import evaluate_in_time
     from validation.studies.evaluation.policies import load_policies
     from validation.studies.training_in_time.ladder import ladder_config, training_level_mae
 
-    cfg = ladder_config(time_evaluation_config(ctx.config), ctx.spec, [RRL, RL])
+    cfg = ladder_config(time_evaluation_config(ctx.config), ctx.spec, list(dirs))
     hashes = [file_hash(Path(d) / "policy.json") for d in dirs.values()]
-    key = stage_hash(ctx.spec, "ladder", variant.name, cfg, sorted(dirs.items()), hashes, file_hash(artifact))
+    model_keys = _model_hashes(models) if models is not None else []  # keyed by their files, not their paths
+    key = stage_hash(
+        ctx.spec, "ladder", variant.name, cfg, sorted(dirs.items()), hashes, file_hash(artifact), *model_keys
+    )
+    if models is not None:
+        cfg = dataclasses.replace(cfg, models=models)
     path = ctx.out / f"ladder_{variant.name}.json"
     if (hit := cached_stage(path, key)) is not None:
         ctx.reuse(f"ladder {variant.name}")
@@ -237,14 +248,16 @@ def ladder_variant_stage(
     policies = load_policies(list(dirs.values()), ctx.spec)
     report: Mapping[str, Any] = in_time
     if not variant.main:
-        ctx.log(f"[ladder] RRL and RL trained on {variant.level} ({variant.name}) on both FE plants ...")
+        ctx.log(f"[ladder] {', '.join(dirs)} trained on {variant.level} ({variant.name}) on both FE plants ...")
         report = evaluate_in_time(ctx.spec, policies, cfg).to_dict()
     level = training_level(variant, ctx.spec, artifact, ctx.config.device)
     own = []
     for name, policy in policies.items():
         for (traj, g), mae in training_level_mae(policy, level, ctx.spec, cfg).items():
             own.append({"policy": name, "trajectory": traj, "payload_g": g, "mae_mm": mae})
-    document = {"variant": variant.name, "rows": report["rows"], "training_level_mae_mm": own}
+    trained = {name: {"prior": p.config.env.prior_label, "observation": p.config.env.observation}
+               for name, p in policies.items()}  # fmt: skip
+    document = {"variant": variant.name, "rows": report["rows"], "training_level_mae_mm": own, "policies": trained}
     write_json(path, with_key(document, key))
     return with_key(document, key)
 
@@ -259,49 +272,72 @@ def ladder_stage(
     rows: list[LadderRow] = []
     own: dict[tuple[str, str, bool, str, float], float] = {}  # (policy, level, randomised, trajectory, payload [g])
     for variant, doc in groups.items():
-        rows += ladder_rows(doc, variant.controllers, variant.level, variant.randomised, rate)
+        rows += ladder_rows(doc, variant.controllers, variant.level, variant.randomised, rate, doc.get("policies", {}))
         for r in doc["training_level_mae_mm"]:
             own[(r["policy"], variant.level, variant.randomised, r["trajectory"], float(r["payload_g"]))] = r["mae_mm"]
     gaps = gap_rows(rows, own)
     return [dataclasses.asdict(r) for r in rows], [dataclasses.asdict(g) for g in gaps]
 
 
-def efficiency_in_time_stage(ctx: PipelineContext, runs: Mapping[Prior, TrainRun]) -> dict[str, Any]:
-    """RRL vs RL env steps to 5 mm on the FE in time: each run's checkpoints (`runs`: prior -> run in time),
-    bisected on the FE in time: efficiency_time.json; its JSON (without the key)."""
+def efficiency_in_time_stage(
+    ctx: PipelineContext, runs: Mapping[Prior, TrainRun], artifact: str | None = None
+) -> dict[str, Any]:
+    """RRL (on each prior) vs RL env steps to 5 mm and to 2 mm (and 10 mm, in case 5 mm is out of every budget) on
+    the FE in time: each run's checkpoints (`runs`: prior -> run in time, every one with the same observation),
+    bisected on the FE in time: efficiency_time.json; its JSON (without the key).
+
+    Args:
+        ctx: the pipeline's context.
+        runs: the runs in time by prior ("none" is RL).
+        artifact: the dynamic reduced model they trained on (a model-based prior inverts its static map).
+    """
+    from fidelity_levels.registry import make_level
     from training.efficiency import ratio_interval
     from validation.studies.training_in_time.efficiency import time_crossings
 
     c = ctx.config
-    thresholds = (TARGET_MAE_MM, 10.0)  # 5 mm (the paper's), and 10 mm in case 5 mm is out of both budgets
+    thresholds = (TARGET_MAE_MM, 2.0, 10.0)  # 5 mm (the paper's), 2 mm (the target in time), 10 mm (a fallback)
     key = stage_hash(ctx.spec, "efficiency_time", sorted((p, r.stage_key) for p, r in runs.items()),
                      c.time_fe_targets_per_payload, thresholds)  # fmt: skip
     path = ctx.out / "efficiency_time.json"
     if (hit := cached_stage(path, key)) is not None:
         ctx.reuse("efficiency_time")
         return {k: v for k, v in hit.items() if k != "stage_key"}
-    ctx.log("[efficiency in time] checkpoints of the runs in time on the FE in time (bisection to 5 mm) ...")
+    ctx.log("[efficiency in time] checkpoints of the runs in time on the FE in time (bisection to 5 and 2 mm) ...")
+    level = None
+    if artifact is not None and any(p not in ("ik", "none") for p in runs):
+        level = make_level("reduced_time", ctx.spec, artifact)
     found: dict[float, dict[str, TimeCrossing]] = {t: {} for t in thresholds}  # [mm] -> policy
-    for prior, run in runs.items():  # one run's checkpoints, simulated once for both thresholds
-        crossings = time_crossings(run.directory, ctx.spec, thresholds, c.time_fe_targets_per_payload, log=ctx.detail)
+    for prior, run in runs.items():  # one run's checkpoints, simulated once for every threshold
+        crossings = time_crossings(
+            run.directory, ctx.spec, thresholds, c.time_fe_targets_per_payload, log=ctx.detail, level=level
+        )
         for t, crossing in zip(thresholds, crossings, strict=True):
             found[t][policy_name(prior)] = crossing
+    names = [policy_name(p) for p in runs]
     document: dict[str, Any] = {}
     for t in thresholds:
         k = f"{t:g}mm"
-        document[f"{RRL}_steps_to_{k}"] = found[t][RRL].interval
-        document[f"{RL}_steps_to_{k}"] = found[t][RL].interval
-        document[f"ratio_interval_{k}"] = ratio_interval([found[t][RRL].interval], [found[t][RL].interval])
+        for name in names:
+            document[f"{name}_steps_to_{k}"] = found[t][name].interval
+        for name in names:  # each RRL against RL from scratch: the paper's ratio (RRL on the PCC IK: "rrl")
+            if name != RL and RL in found[t]:
+                suffix = "" if name == RRL else f"_{name}"
+                document[f"ratio_interval_{k}{suffix}"] = ratio_interval(
+                    [found[t][name].interval], [found[t][RL].interval]
+                )
     document.update(
         {
             "budgets": {policy_name(p): r.env_steps for p, r in runs.items()},
             "wall_s": {policy_name(p): r.wall_s for p, r in runs.items()},
             "runs": {name: f.to_json() for name, f in found[TARGET_MAE_MM].items()},
+            "runs_2mm": {name: f.to_json() for name, f in found[2.0].items()},
             "runs_10mm": {name: f.to_json() for name, f in found[10.0].items()},
             "note": (
                 "[lo, hi] env steps: the first checkpoint found at or below the threshold's held-out MAE on the FE "
                 "in time and the one before it; null: the last checkpoint is above it (more than the whole "
-                "budget is needed)"
+                "budget is needed). Held-out: fixed targets (each path's start), the arm at rest at the prior's "
+                "start; wall_s: each run's training wall time [s]"
             ),
         }
     )

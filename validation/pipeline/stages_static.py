@@ -26,6 +26,7 @@ from validation.studies.fidelity.run import ValidationReport
 from validation.studies.verification.report import VerificationReport
 
 if TYPE_CHECKING:  # training (torch, rsl-rl) is imported only by the stages that train
+    from controllers.tuning import Tuning
     from training.config import Prior
 
 
@@ -95,20 +96,28 @@ def validate_stage(ctx: PipelineContext, artifact: str) -> ValidationReport:
     return report
 
 
-def train_stage(ctx: PipelineContext, artifact: str, prior: Prior, seed: int, variant: Variant = REDUCED) -> TrainRun:
+def train_stage(
+    ctx: PipelineContext,
+    artifact: str,
+    prior: Prior,
+    seed: int,
+    variant: Variant = REDUCED,
+    tuning: Tuning | None = None,
+) -> TrainRun:
     """One training run on `variant`'s level (rsl-rl PPO; policies/<run_name>/).
 
     Args:
         ctx: the pipeline's context.
         artifact: the calibrated artifact of the variant's level (unused for a level built from the arm alone:
             then its key and its level come from the arm alone).
-        prior: "ik" (RRL) or "none" (RL).
+        prior: "ik" (RRL), a model-based prior (RRL in time on it) or "none" (RL).
         seed: the run's seed.
         variant: what it trains on.
+        tuning: the tuning of the model-based controllers (a model-based prior's lead and gains).
     """
     from training.runner import train
 
-    cfg = train_config(ctx.config, ctx.spec, prior, seed, variant)
+    cfg = train_config(ctx.config, ctx.spec, prior, seed, variant, tuning)
     directory = ctx.out / "policies" / run_name(prior, seed, variant)
     level_key = file_hash(artifact) if variant.from_artifact else None
     key = stage_hash(ctx.spec, "train", variant.name, cfg, level_key)

@@ -1,9 +1,12 @@
 """The pipeline's training variants: one `Variant` record each, and everything a variant decides about a run.
 
 A variant is a level to train on and the way to train there: the static reduced model (the paper's: every seed,
-Table 1 and the evaluation in time), PCC, the reduced model in time, and that with domain randomisation (the
-fidelity ladder's rows, one seed each). `VARIANTS` is the one list of them; `run_name`, `train_config` and
-`training_level` are the one place that turns a variant into a policy directory, a `TrainConfig` and a level.
+Table 1 and the evaluation in time), PCC, the reduced model in time with the preview observation (RRL on the PCC IK
+and RL from scratch), and that with domain randomisation, and RRL in time on the best model-based prior that trains
+in batches (ff_integral: the reduced feedforward with preview plus the tuned integral), with and without
+randomisation (the fidelity ladder's rows, one seed each). `VARIANTS` is the one list of them; `run_name`,
+`train_config` and `training_level` are the one place that turns a variant into a policy directory, a `TrainConfig`
+and a level.
 """
 
 from __future__ import annotations
@@ -17,14 +20,15 @@ from softarm_fem import ArmSpec
 from softarm_fem.errors import SoftarmInputError
 from validation.pipeline.context import PipelineConfig
 from validation.studies.evaluation.policies import policy_name
-from validation.studies.evaluation.registry import RL, RRL
+from validation.studies.evaluation.registry import RL, RRL, RRL_FF_INTEGRAL
 from validation.studies.training_in_time.ladder import LADDER_POLICIES
 
 if TYPE_CHECKING:  # the levels and training (torch, rsl-rl) are imported only by the stages that need them
+    from controllers.tuning import Tuning
     from fidelity_levels.protocol import TorchLevel
     from fidelity_levels.reduced_time import ReducedTimeModel
     from fidelity_levels.registry import LevelName
-    from training.config import Prior, TrainConfig
+    from training.config import Observation, Prior, TrainConfig
 
     TrainingLevel: TypeAlias = TorchLevel | ReducedTimeModel
     """What a variant trains on: a static level that runs in torch (a `fidelity_levels.protocol.FidelityLevel`), or
@@ -47,14 +51,21 @@ class Variant:
     budgets: Callable[[PipelineConfig], tuple[int, int]]  # [env steps] (RRL, RL) budgets from the pipeline's sizes
     controllers: tuple[str, ...]  # the controllers of its ladder rows
     from_artifact: bool = True  # its level is loaded from a calibrated artifact (False: built from the arm alone)
+    priors: tuple[Prior, ...] = ("ik", "none")  # the priors it trains (one run each); "none" is RL from scratch
+    observation: Observation = "paper"  # what its policies observe (`training.config.Observation`)
     # the paper's variant: every seed; Table 1 and the evaluation in time use its policies, so that evaluation
     # already holds its ladder rows (and the model-based baselines' beside them)
     main: bool = False
 
     def budget(self, config: PipelineConfig, prior: Prior) -> int:
-        """The env steps [-] of a run with `prior` ("ik": RRL, "none": RL) at the pipeline's sizes `config`."""
+        """The env steps [-] of a run with `prior` (RRL on any prior, or "none": RL) at the pipeline's sizes."""
         rrl, rl = self.budgets(config)
-        return rrl if prior == "ik" else rl
+        return rl if prior == "none" else rrl
+
+    @property
+    def model_based_prior(self) -> bool:
+        """Its RRL is a residual on a model-based controller in time (it needs the tuning)."""
+        return any(p in ("ff_reduced", "ff_integral") for p in self.priors)
 
 
 REDUCED = Variant(
@@ -87,8 +98,9 @@ TIME = Variant(
     infix="-time",
     budgets=lambda c: (c.time_rrl_steps, c.time_rl_steps),
     controllers=(RRL, RL),
+    observation="preview",
 )
-"""The reduced model in time (its runs also give the training efficiency in time)."""
+"""The reduced model in time, the preview observation (its runs also give the training efficiency in time)."""
 TIME_RAND = Variant(
     "time_rand",
     "reduced_time",
@@ -97,10 +109,35 @@ TIME_RAND = Variant(
     infix="-time-rand",
     budgets=lambda c: (c.time_rrl_steps, c.time_rl_steps),
     controllers=(RRL, RL),
+    observation="preview",
 )
 """The reduced model in time with domain randomisation."""
+TIME_PRIOR = Variant(
+    "time_prior",
+    "reduced_time",
+    in_time=True,
+    randomised=False,
+    infix="-time",
+    budgets=lambda c: (c.time_rrl_steps, c.time_rl_steps),
+    controllers=(RRL_FF_INTEGRAL,),
+    priors=("ff_integral",),
+    observation="preview",
+)
+"""RRL in time on the model-based prior ff_integral (RL from scratch is `TIME`'s: the same observation and budget)."""
+TIME_PRIOR_RAND = Variant(
+    "time_prior_rand",
+    "reduced_time",
+    in_time=True,
+    randomised=True,
+    infix="-time-rand",
+    budgets=lambda c: (c.time_rrl_steps, c.time_rl_steps),
+    controllers=(RRL_FF_INTEGRAL,),
+    priors=("ff_integral",),
+    observation="preview",
+)
+"""That with domain randomisation."""
 
-VARIANTS: tuple[Variant, ...] = (REDUCED, PCC, TIME, TIME_RAND)
+VARIANTS: tuple[Variant, ...] = (REDUCED, PCC, TIME, TIME_RAND, TIME_PRIOR, TIME_PRIOR_RAND)
 """Every training variant, in the ladder's row order."""
 VARIANT_NAMES: tuple[str, ...] = tuple(v.name for v in VARIANTS)
 """Their names."""
@@ -121,11 +158,14 @@ def variant_named(name: str) -> Variant:
 
 
 def run_name(prior: Prior, seed: int, variant: Variant = REDUCED) -> str:
-    """The policy directory name of a run: rrl-s0 (static reduced), rrl-pcc-s0, rrl-time-s0, rrl-time-rand-s0."""
+    """The policy directory name of a run: rrl-s0 (static reduced), rrl-pcc-s0, rrl-time-s0, rrl-time-rand-s0,
+    rrl_ff_integral-time-s0 (named by its controller, so every run of the ladder has its own directory)."""
     return f"{policy_name(prior)}{variant.infix}-s{seed}"
 
 
-def train_config(config: PipelineConfig, spec: ArmSpec, prior: Prior, seed: int, variant: Variant) -> TrainConfig:
+def train_config(
+    config: PipelineConfig, spec: ArmSpec, prior: Prior, seed: int, variant: Variant, tuning: Tuning | None = None
+) -> TrainConfig:
     """The `TrainConfig` of one run: defaults, with the pipeline's prior, seed, budget and environments; the held-out
     evaluations geometrically spaced (within 10 %), so that steps-to-threshold is resolved.
 
@@ -133,21 +173,29 @@ def train_config(config: PipelineConfig, spec: ArmSpec, prior: Prior, seed: int,
         config: the pipeline's sizes (the budget, the checkpoints for the FE curve, training in time on moving
             targets).
         spec: the arm (its control period, for a variant in time).
-        prior: "ik" (RRL) or "none" (RL).
+        prior: "ik" (RRL), "ff_reduced" / "ff_integral" (RRL on a model-based prior, in time) or "none" (RL).
         seed: the run's seed.
         variant: what it trains on.
+        tuning: `softarm tune`'s, for a model-based prior: its lead (and integral gain and filter length) at the
+            arm's rate.
+
+    Raises:
+        SoftarmInputError: a model-based prior without a tuning.
     """
-    from training.config import RandomisationConfig, RunnerConfig, TrainConfig
+    from training.config import RandomisationConfig, RunnerConfig, TrainConfig, with_prior
 
     base = TrainConfig()
-    env = dataclasses.replace(base.env, prior=prior)
+    env = base.env
     if variant.in_time:
         env = dataclasses.replace(
             env,
             control_period=float(spec.control.period),
             moving_target=config.time_moving_target,
             randomisation=RandomisationConfig() if variant.randomised else None,
+            observation=variant.observation,
         )
+    rate = None if tuning is None or not variant.in_time else tuning.at(1.0 / float(spec.control.period))
+    env = with_prior(env, prior, rate)  # a model-based prior's lead and gains from the tuning
     steps = variant.budget(config, prior)
     cfg = dataclasses.replace(base, env=env, total_env_steps=steps, seed=seed, eval_ratio=EVAL_RATIO)
     # checkpoints spread over the run, for the FE learning curve
@@ -187,6 +235,8 @@ __all__ = [
     "PCC",
     "REDUCED",
     "TIME",
+    "TIME_PRIOR",
+    "TIME_PRIOR_RAND",
     "TIME_RAND",
     "VARIANTS",
     "VARIANT_NAMES",

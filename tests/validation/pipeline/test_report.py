@@ -51,6 +51,8 @@ def _ladder(level: str | None, randomised: bool, policy: str, plant: str, trajec
         "train_level": level,
         "randomised": randomised,
         "policy": policy,
+        "prior": None if level is None else {"rrl": "pcc_ik", "rl": "none"}.get(policy, policy),
+        "observation": None if level is None else ("preview" if level == "reduced_time" else "paper"),
         "eval_plant": plant,
         "trajectory": trajectory,
         "payload_g": payload,

@@ -13,7 +13,7 @@ from controllers.tuning import TUNING_FILE
 from validation.paper import PAYLOADS_G, TARGET_REDUCED_HOLDOUT_MM
 from validation.pipeline import Pipeline, PipelineConfig
 from validation.pipeline.results import PipelineSummary
-from validation.studies.evaluation.registry import CONTROLLER_NAMES, MODEL_BASED
+from validation.studies.evaluation.registry import CONTROLLER_NAMES, MODEL_BASED, RRL_FF_INTEGRAL, RRL_FF_REDUCED
 
 # rewritten by every run, reused or not: the summary, the report and the two figures drawn from the summary
 _PER_RUN = {"summary.json", "report.md", "figures/fig8_learning_curves.png", "figures/sim_to_sim_gap.png"}
@@ -95,8 +95,10 @@ def test_pipeline_end_to_end(quick_run):
         assert (out / "figures" / f"{name}.png").read_bytes()[:4] == b"\x89PNG"
     # the evaluation in time: every controller on both plants, on both tasks
     rows = summary.time_evaluation["rows"]
+    # (the residuals on a model-based prior are the ladder's: they train on the calibration in time)
+    main = [c for c in CONTROLLER_NAMES if c not in (RRL_FF_REDUCED, RRL_FF_INTEGRAL)]
     assert {(r["controller"], r["plant"], r["task"]) for r in rows} == {
-        (c, p, t) for c in CONTROLLER_NAMES for p in ("fem_static", "fem_time") for t in ("points", "moving")
+        (c, p, t) for c in main for p in ("fem_static", "fem_time") for t in ("points", "moving")
     }
     # the model-based controllers planned on the pipeline's own calibration, and the best one and RRL are animated
     assert (out / "calibrate" / TUNING_FILE).is_file()
@@ -106,28 +108,37 @@ def test_pipeline_end_to_end(quick_run):
 
 def test_the_ladder_has_every_training_level_on_both_plants_and_the_gap_in_time(quick_run):
     _, summary = quick_run
-    keys = {"train_level", "randomised", "policy", "eval_plant", "trajectory", "payload_g", "mae_mm"}
+    keys = {"train_level", "randomised", "policy", "prior", "observation", "eval_plant", "trajectory", "payload_g",
+            "mae_mm"}  # fmt: skip
     assert all(set(r) == keys for r in summary.ladder)
     cells = {(r["train_level"], r["randomised"], r["policy"], r["eval_plant"]) for r in summary.ladder}
     trained = {("pcc", False), ("reduced", False), ("reduced_time", False), ("reduced_time", True)}
-    assert cells == {
-        (lv, rand, p, e) for lv, rand in trained for p in ("rrl", "rl") for e in ("fem_static", "fem_time")
-    } | {(None, False, p, e) for p in MODEL_BASED for e in ("fem_static", "fem_time")}
+    timed = {("reduced_time", False), ("reduced_time", True)}  # with RRL on the model-based prior too
+    plants = ("fem_static", "fem_time")
+    assert cells == {(lv, rand, p, e) for lv, rand in trained for p in ("rrl", "rl") for e in plants} | {
+        (None, False, p, e) for p in MODEL_BASED for e in plants
+    } | {(lv, rand, RRL_FF_INTEGRAL, e) for lv, rand in timed for e in plants}
+    # each row says what its policy was added to and what it observed
+    how = {(r["train_level"], r["policy"], r["prior"], r["observation"]) for r in summary.ladder}
+    assert ("reduced", "rrl", "pcc_ik", "paper") in how and ("reduced_time", "rl", "none", "preview") in how
+    assert ("reduced_time", RRL_FF_INTEGRAL, "ff_integral", "preview") in how
+    assert all((r["prior"] is None) == (r["train_level"] is None) for r in summary.ladder)
     assert {r["payload_g"] for r in summary.ladder} == {200.0} and all(r["mae_mm"] > 0 for r in summary.ladder)
     # a gap for every trained policy, trajectory and payload; it is its fem_time cell minus its own level's MAE
     assert {(g["policy"], g["train_level"], g["randomised"], g["trajectory"]) for g in summary.gap_time_mm} == {
         (p, lv, rand, t) for lv, rand in trained for p in ("rrl", "rl") for t in ("circle", "viviani")
-    }
+    } | {(RRL_FF_INTEGRAL, lv, rand, t) for lv, rand in timed for t in ("circle", "viviani")}
     fem_time = {(r["policy"], r["train_level"], r["randomised"], r["trajectory"]): r["mae_mm"] for r in summary.ladder
                 if r["eval_plant"] == "fem_time"}  # fmt: skip
     for g in summary.gap_time_mm:
         assert g["gap_mm"] == pytest.approx(fem_time[(g["policy"], g["train_level"], g["randomised"], g["trajectory"])]
                                             - g["train_mae_mm"])  # fmt: skip
     eff = summary.efficiency_time
-    assert {"rrl_steps_to_5mm", "rl_steps_to_5mm"} <= set(eff)
-    for name in ("rrl", "rl"):
-        interval = eff[f"{name}_steps_to_5mm"]
-        assert interval is None or 0 <= interval[0] <= interval[1] <= eff["budgets"][name]
+    assert {f"{n}_steps_to_{k}" for n in ("rrl", "rl", RRL_FF_INTEGRAL) for k in ("5mm", "2mm")} <= set(eff)
+    for name in ("rrl", "rl", RRL_FF_INTEGRAL):
+        for k in ("5mm", "2mm"):
+            interval = eff[f"{name}_steps_to_{k}"]
+            assert interval is None or 0 <= interval[0] <= interval[1] <= eff["budgets"][name]
         assert eff["runs"][name]["evaluated"], "no checkpoint was simulated on the FE in time"
     assert summary.calibration_time["fe_transients"] > 0 and "heldout_mae_mm" in summary.calibration_time
 
@@ -143,6 +154,9 @@ def test_report_opens_with_the_headline_and_keeps_verification_for_the_appendix(
     ladder = report.split("## The fidelity ladder of training")[1].split("## 1.")[0]
     for level in ("PCC (static)", "reduced (static)", "reduced in time", "reduced in time, randomised"):
         assert f"| {level} | rrl |" in ladder and f"| {level} | rl |" in ladder
+    for level in ("reduced in time", "reduced in time, randomised"):
+        assert f"| {level} | {RRL_FF_INTEGRAL} | ff_integral / preview |" in ladder
+    assert "RRL in time on the model-based prior ff_integral, on the FE in time" in ladder
     assert "RRL trained in time, on the FE in time" in ladder and "RRL reaches 5 mm on the FE in time" in ladder
     assert sections[-1] == "## Appendix A. Verification cases"
     headline = report.split("## 1.")[0]
@@ -166,7 +180,8 @@ def test_rerun_reuses_every_finished_stage_and_recomputes_nothing(quick_run):
         "calibrate_time",
         "tune",
         *(f"train {p}-{v}-s0" for p in ("rrl", "rl") for v in ("pcc", "time", "time-rand")),
-        *(f"ladder {v}" for v in ("reduced", "pcc", "time", "time_rand")),
+        *(f"train {RRL_FF_INTEGRAL}-{v}-s0" for v in ("time", "time-rand")),
+        *(f"ladder {v}" for v in ("reduced", "pcc", "time", "time_rand", "time_prior", "time_prior_rand")),
         "efficiency_time",
     }
     # a stage that recomputed would have rewritten its JSON, datasets, checkpoints or figures (atomic renames)

@@ -8,9 +8,10 @@ import json
 
 import pytest
 
+from controllers.tuning import RateTuning, Tuning
 from softarm_fem import default_arm
 from softarm_fem.errors import SoftarmInputError
-from validation.pipeline import PRIORS, Pipeline, PipelineConfig, PipelineContext
+from validation.pipeline import Pipeline, PipelineConfig, PipelineContext
 from validation.pipeline.cache import cached_stage, stage_hash, with_key
 from validation.pipeline.stages_in_time import ladder_stage, time_evaluation_config, time_fit_config
 from validation.pipeline.stages_static import verify_stage
@@ -19,6 +20,8 @@ from validation.pipeline.variants import (
     PCC,
     REDUCED,
     TIME,
+    TIME_PRIOR,
+    TIME_PRIOR_RAND,
     TIME_RAND,
     VARIANT_NAMES,
     VARIANTS,
@@ -27,6 +30,7 @@ from validation.pipeline.variants import (
     variant_named,
 )
 from validation.studies.evaluation.in_time.episodes import plant_effects
+from validation.studies.evaluation.policies import policy_name
 from validation.studies.evaluation.registry import LEARNED, MODEL_BASED, RL, RRL, check_controllers
 from validation.studies.training_in_time.ladder import EVAL_PLANTS, TRAIN_LEVELS
 from validation.studies.verification.report import VerificationReport
@@ -41,6 +45,8 @@ DOCUMENTED_RUN_NAMES = {
     ("none", "pcc"): "rl-pcc-s{seed}",
     ("none", "time"): "rl-time-s{seed}",
     ("none", "time_rand"): "rl-time-rand-s{seed}",
+    ("ff_integral", "time_prior"): "rrl_ff_integral-time-s{seed}",
+    ("ff_integral", "time_prior_rand"): "rrl_ff_integral-time-rand-s{seed}",
 }
 # every budget field of PipelineConfig at a distinct value, so that a variant reading the wrong one is caught
 BUDGETS = PipelineConfig(
@@ -56,52 +62,74 @@ EXPECTED_BUDGET = {
     ("time", "none"): 29_000,
     ("time_rand", "ik"): 23_000,
     ("time_rand", "none"): 29_000,
+    ("time_prior", "ff_integral"): 23_000,
+    ("time_prior_rand", "ff_integral"): 23_000,
 }
+RUNS = [(v, p) for v in VARIANTS for p in v.priors]
+"""Every run of the ladder: each variant with each of its priors."""
+RATE = RateTuning(
+    control_hz=10.0, lead=0.12, first_mode_hz=1.08, filter_length=9, integral_gain_limit=4.28, integral_gain=2.14,
+    jacobian_gain_limit=0.043, jacobian_gain=0.022, gain_margin=2.0, phase_margin_deg=39.0, mpc_horizon=1.0,
+)  # fmt: skip
+TUNING = Tuning(rates=(RATE,), model="cal/reduced_time", model_digest="0" * 64, poses=1, procedure="a test")
 
 
 # ------------------------------------------------------------------------------------------- the variant registry
 @pytest.mark.parametrize("seed", [0, 2])
 def test_every_variant_names_its_runs_as_documented(seed):
-    names = {(prior, v.name): run_name(prior, seed, v) for prior in PRIORS for v in VARIANTS}
+    names = {(prior, v.name): run_name(prior, seed, v) for v, prior in RUNS}
     assert names == {k: n.format(seed=seed) for k, n in DOCUMENTED_RUN_NAMES.items()}
+    assert len(set(names.values())) == len(names)  # no two runs share a policy directory
     assert run_name("ik", seed) == f"rrl-s{seed}"  # the paper's variant by default
 
 
 def test_the_registry_holds_the_four_variants_once_each_with_their_levels():
-    assert VARIANT_NAMES == ("reduced", "pcc", "time", "time_rand") and VARIANTS == (REDUCED, PCC, TIME, TIME_RAND)
-    assert len({v.infix for v in VARIANTS}) == len(VARIANTS)  # no two variants share a policy directory
+    assert VARIANT_NAMES == ("reduced", "pcc", "time", "time_rand", "time_prior", "time_prior_rand")
+    assert VARIANTS == (REDUCED, PCC, TIME, TIME_RAND, TIME_PRIOR, TIME_PRIOR_RAND)
     assert {v.name: v.level for v in VARIANTS} == {
         "reduced": "reduced",
         "pcc": "pcc",
         "time": "reduced_time",
         "time_rand": "reduced_time",
+        "time_prior": "reduced_time",
+        "time_prior_rand": "reduced_time",
     }
     assert {v.level for v in VARIANTS} <= set(TRAIN_LEVELS)
     assert all(v.in_time == (v.level == "reduced_time") for v in VARIANTS)
-    assert [v.name for v in VARIANTS if v.randomised] == ["time_rand"]
+    assert [v.name for v in VARIANTS if v.randomised] == ["time_rand", "time_prior_rand"]
     assert [v.name for v in VARIANTS if not v.from_artifact] == ["pcc"]  # PCC is built from the arm alone
-    assert [v.name for v in VARIANTS if v.main] == ["reduced"] and LADDER_VARIANTS == (PCC, TIME, TIME_RAND)
+    assert [v.name for v in VARIANTS if v.main] == ["reduced"]
+    assert LADDER_VARIANTS == (PCC, TIME, TIME_RAND, TIME_PRIOR, TIME_PRIOR_RAND)
+    # the variants in time observe the reference ahead; the static ones the paper's 13 values
+    assert {v.name: v.observation for v in VARIANTS if v.in_time} == dict.fromkeys(VARIANT_NAMES[2:], "preview")
+    assert all(v.observation == "paper" for v in VARIANTS if not v.in_time)
+    assert [v.name for v in VARIANTS if v.model_based_prior] == ["time_prior", "time_prior_rand"]
     assert all(variant_named(v.name) is v for v in VARIANTS)
 
 
 def test_ladder_controllers_are_registered_and_only_the_papers_variant_carries_the_baselines():
     for v in VARIANTS:
         assert check_controllers(v.controllers) == v.controllers
-        assert set(LEARNED) <= set(v.controllers)
+        # its learned controllers are the policies of its priors
+        assert {c for c in v.controllers if c in LEARNED} == {policy_name(p) for p in v.priors}
         assert bool(set(MODEL_BASED) & set(v.controllers)) == v.main
 
 
-@pytest.mark.parametrize("variant", VARIANTS, ids=VARIANT_NAMES)
-@pytest.mark.parametrize("prior", PRIORS)
+@pytest.mark.parametrize(("variant", "prior"), RUNS, ids=[f"{v.name}-{p}" for v, p in RUNS])
 def test_budgets_come_from_the_config_fields_of_the_variant(variant, prior):
     assert variant.budget(BUDGETS, prior) == EXPECTED_BUDGET[(variant.name, prior)]
     spec = default_arm()
-    cfg = train_config(BUDGETS, spec, prior, 3, variant)
+    cfg = train_config(BUDGETS, spec, prior, 3, variant, TUNING)
     assert cfg.total_env_steps == EXPECTED_BUDGET[(variant.name, prior)]
     assert (cfg.env.prior, cfg.seed) == (prior, 3)
     # a variant in time trains at the arm's control period, and only the randomised one with randomisation
     assert cfg.env.control_period == (spec.control.period if variant.in_time else None)
     assert (cfg.env.randomisation is not None) == variant.randomised
+    assert cfg.env.observation == variant.observation
+    if variant.model_based_prior:  # its prior's lead, gain and filter length are the tuning's, at the arm's rate
+        assert (cfg.env.prior_lead, cfg.env.prior_gain, cfg.env.prior_filter_length) == (0.12, 2.14, 9)
+        with pytest.raises(SoftarmInputError, match="prior 'ff_integral' needs its gain and filter length"):
+            train_config(BUDGETS, spec, prior, 3, variant)
 
 
 def test_an_unknown_variant_is_refused_in_one_line_naming_the_valid_ones():
@@ -214,7 +242,8 @@ def _ladder_document(rate_hz, controllers, own_mae):
         for i, c in enumerate(controllers) for plant in EVAL_PLANTS
     ]  # fmt: skip
     own = [{"policy": p, "trajectory": "circle", "payload_g": 200.0, "mae_mm": m} for p, m in own_mae.items()]
-    return {"rows": rows, "training_level_mae_mm": own}
+    trained = {p: {"prior": f"prior of {p}", "observation": f"observation of {p}"} for p in own_mae}
+    return {"rows": rows, "training_level_mae_mm": own, "policies": trained}
 
 
 def test_the_ladder_rows_take_level_randomisation_and_rate_from_the_variant_and_the_contexts_arm(tmp_path):
@@ -228,11 +257,17 @@ def test_the_ladder_rows_take_level_randomisation_and_rate_from_the_variant_and_
     }
     rows, gaps = ladder_stage(ctx, groups)
     cells = {(r["train_level"], r["randomised"], r["policy"], r["eval_plant"]) for r in rows}
-    assert len(rows) == len(cells) == (2 * len(LEARNED) + len(MODEL_BASED)) * len(EVAL_PLANTS)
+    assert len(rows) == len(cells) == (2 * len((RRL, RL)) + len(MODEL_BASED)) * len(EVAL_PLANTS)
     # the baselines only from the paper's variant (trained on nothing); TIME_RAND's rows are its RRL and RL only
     assert cells == {(lv, rand, p, e) for lv, rand in (("reduced", False), ("reduced_time", True))
-                     for p in LEARNED for e in EVAL_PLANTS} | {(None, False, p, e) for p in MODEL_BASED
+                     for p in (RRL, RL) for e in EVAL_PLANTS} | {(None, False, p, e) for p in MODEL_BASED
                                                                  for e in EVAL_PLANTS}  # fmt: skip
+    # each learned row says what its policy was trained with (the document's record); the model-based say nothing
+    for r in rows:
+        learned = r["train_level"] is not None
+        assert (r["prior"], r["observation"]) == (
+            (f"prior of {r['policy']}", f"observation of {r['policy']}") if learned else (None, None)
+        )
     fem_time = {(r["policy"], r["train_level"]): r["mae_mm"] for r in rows if r["eval_plant"] == "fem_time"}
     own = {(RRL, "reduced"): 2.0, (RL, "reduced"): 4.0, (RRL, "reduced_time"): 3.0, (RL, "reduced_time"): 5.0}
     assert {(g["policy"], g["train_level"]): g["gap_mm"] for g in gaps} == {k: fem_time[k] - m for k, m in own.items()}

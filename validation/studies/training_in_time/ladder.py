@@ -31,6 +31,7 @@ from validation.units import to_g, to_mm
 
 if TYPE_CHECKING:
     from fidelity_levels.reduced_time import ReducedTimeModel
+    from training.feedforward_prior import ModelBasedPrior
     from training.policy import TrainedPolicy
 
 TRAIN_LEVELS = ("pcc", "reduced", "reduced_time")
@@ -56,6 +57,9 @@ class LadderRow:
     train_level: str | None  # one of TRAIN_LEVELS; None for the baselines (nothing trained)
     randomised: bool  # trained with domain randomisation
     policy: str  # one of LADDER_POLICIES
+    prior: str | None  # what a policy's action is added to: "pcc_ik", a model-based controller's name, or "none"
+    # (RL); None for the model-based controllers themselves
+    observation: str | None  # what a policy observes: "paper", "extended" or "preview"; None for the model-based
     eval_plant: str  # one of EVAL_PLANTS
     trajectory: str
     payload_g: float  # [g]
@@ -90,10 +94,17 @@ def ladder_config(base: TimeEvaluationConfig, spec: ArmSpec, controllers: Iterab
 
 
 def ladder_rows(
-    report: Mapping[str, Any], controllers: Iterable[str], train_level: str | None, randomised: bool, rate_hz: float
+    report: Mapping[str, Any],
+    controllers: Iterable[str],
+    train_level: str | None,
+    randomised: bool,
+    rate_hz: float,
+    trained: Mapping[str, Mapping[str, str]] | None = None,
 ) -> list[LadderRow]:
     """The ladder cells of `controllers` in a time-evaluation report (its JSON): moving task, rate `rate_hz`, each
-    plant with its own effects (every effect on for fem_time, none for fem_static)."""
+    plant with its own effects (every effect on for fem_time, none for fem_static); `trained`: each policy's prior
+    and observation ({name: {"prior": .., "observation": ..}}; a policy missing there is recorded with None)."""
+    trained = trained or {}
     wanted = set(controllers)
     out = []
     for r in report["rows"]:
@@ -102,9 +113,10 @@ def ladder_rows(
         if r["plant"] not in EVAL_PLANTS or r["effects"] != plant_effects(r["plant"]).label:
             continue
         level = None if r["controller"] in MODEL_BASED else train_level
+        how = trained.get(r["controller"], {})
         out.append(
-            LadderRow(level, randomised and level is not None, r["controller"], r["plant"], r["trajectory"],
-                      float(r["payload_g"]), float(r["mae_mm"]))
+            LadderRow(level, randomised and level is not None, r["controller"], how.get("prior"),
+                      how.get("observation"), r["plant"], r["trajectory"], float(r["payload_g"]), float(r["mae_mm"]))
         )  # fmt: skip
     return out
 
@@ -136,6 +148,11 @@ def training_level_mae(
     hz = 1.0 / spec.control.period
     static, stepped = (level, None) if isinstance(level, TorchLevel) else (level.static, level)
     mdp = policy.mdp(static, spec, control_period=spec.control.period)
+    prior = None
+    if stepped is not None and policy.config.env.residual_prior:  # the model-based prior the policy trained on
+        from training.time_env import time_mdp
+
+        prior = time_mdp(stepped, policy.config.env, spec, None, "cpu", mdp.dtype).feedforward
     pcc = PCCModel(spec)
     payloads = torch.as_tensor(config.payloads, dtype=mdp.dtype)
     b = len(config.payloads)
@@ -144,10 +161,14 @@ def training_level_mae(
         lap = config.lap_time(traj)
         n = max(1, round(lap * hz))
         targets_np = moving_targets(config.resolved[traj], np.arange(n + 1) / hz / lap)
-        # every controller starts at rest at the first target's PCC IK pressures, as in the FE evaluation
-        start = torch.as_tensor(pcc.inverse(targets_np[:1], np.zeros(1)).pressures, dtype=mdp.dtype).expand(b, 6)
         targets = torch.as_tensor(targets_np, dtype=mdp.dtype)
-        errors = _track(policy, mdp, static, stepped, targets, payloads, start.contiguous(), seed)
+        # every controller starts at rest where it does in the FE evaluation: the first target's PCC IK pressures,
+        # or (a residual on a model-based prior) that prior's inverse of it at the stated payload
+        if prior is None:
+            start = torch.as_tensor(pcc.inverse(targets_np[:1], np.zeros(1)).pressures, dtype=mdp.dtype).expand(b, 6)
+        else:
+            start = prior.inverse(targets[:1].expand(b, 3), payloads).to(mdp.dtype)
+        errors = _track(policy, mdp, static, stepped, targets, payloads, start.contiguous(), seed, prior)
         for j, m in enumerate(config.payloads):
             out[(traj, float(to_g(m)))] = float(to_mm(errors[1:, j].mean()))
     return out
@@ -162,11 +183,21 @@ def _track(
     payloads: torch.Tensor,
     start: torch.Tensor,
     seed: int,
+    prior: ModelBasedPrior | None = None,
 ) -> torch.Tensor:
     """True-tip errors (N + 1, B) [m] of the moving targets (N + 1, 3) for a batch of payloads (B,): on `stepped`,
-    a level in time, or (None) at `static`'s equilibrium after every period."""
+    a level in time, or (None) at `static`'s equilibrium after every period; `prior`: the model-based prior of a
+    residual policy (a fresh copy of it runs these episodes)."""
     b = payloads.shape[0]
     p = start
+    cfg = mdp.cfg
+    horizon = max(cfg.preview_steps if cfg.observation == "preview" else 0, prior.preview if prior else 0)
+    prior = None if prior is None else prior.fresh()
+
+    def preview(k: int) -> torch.Tensor:  # the reference at instants k .. k + horizon, its end held
+        idx = torch.clamp(torch.arange(k, k + horizon + 1), max=targets.shape[0] - 1)
+        return targets[idx].unsqueeze(0).expand(b, horizon + 1, 3)
+
     if stepped is not None:
         generator = torch.Generator().manual_seed(seed)
         measured = stepped.reset(p, payloads, generator=generator).to(mdp.dtype)
@@ -179,8 +210,14 @@ def _track(
     errors = [torch.linalg.vector_norm(tip - targets[0], dim=-1)]
     for k in range(targets.shape[0] - 1):
         tgt = targets[k].expand(b, 3)
+        ahead = preview(k)
+        base = p
+        if prior is not None:
+            decide = prior.start if k == 0 else (lambda ref, _m, y: prior.step(ref, y))
+            base = decide(ahead, payloads, measured).to(mdp.dtype)
+        timing = dataclasses.replace(timing, preview=ahead, prior_command=base if prior is not None else None)
         obs = mdp.observe(measured, tgt, payloads, p, timing)
-        p, applied, *_ = mdp.apply_action(p, policy(obs))
+        p, applied, *_ = mdp.apply_action(base, policy(obs))
         if stepped is not None:
             new_measured, tip = stepped.step(p)
             new_measured, tip = new_measured.to(mdp.dtype), tip.to(mdp.dtype)
