@@ -19,7 +19,7 @@ import dataclasses
 import math
 import numbers
 from dataclasses import dataclass, field
-from typing import Any, Literal, Protocol, get_args
+from typing import Any, Literal, get_args
 
 from softarm_fem.errors import SoftarmInputError
 
@@ -264,46 +264,6 @@ class EnvConfig:
     def in_time(self) -> bool:
         """True for the MDP in time (a control period is set)."""
         return self.control_period is not None
-
-
-class PriorTuning(Protocol):
-    """What a model-based prior takes from the tuning at the loop's rate (`controllers.tuning.RateTuning`)."""
-
-    @property
-    def lead(self) -> float:
-        """[s] the feedforward's lead."""
-        ...
-
-    @property
-    def integral_gain(self) -> float:
-        """[1/s] the integral gain k_i."""
-        ...
-
-    @property
-    def filter_length(self) -> int:
-        """[control periods] the moving-average length M."""
-        ...
-
-
-def with_prior(env: EnvConfig, prior: str, rate: PriorTuning | None = None) -> EnvConfig:
-    """`env` with `prior`, and for a model-based prior its settings from the tuning at the loop's rate `rate`: the
-    lead, and for ``ff_integral`` its integral gain and filter length (`env` in time already, for those priors).
-
-    Raises:
-        SoftarmInputError: ``ff_integral`` without a tuning (and whatever `EnvConfig` refuses).
-    """
-    if prior not in MODEL_BASED_PRIORS or rate is None:
-        if prior == "ff_integral":
-            raise SoftarmInputError("prior 'ff_integral' needs its gain and filter length from softarm tune")
-        return dataclasses.replace(env, prior=prior)  # type: ignore[arg-type]  # checked by EnvConfig
-    integral = prior == "ff_integral"
-    return dataclasses.replace(
-        env,
-        prior=prior,  # type: ignore[arg-type]
-        prior_lead=float(rate.lead),
-        prior_gain=float(rate.integral_gain) if integral else None,
-        prior_filter_length=int(rate.filter_length) if integral else 1,
-    )
 
 
 @dataclass(frozen=True)

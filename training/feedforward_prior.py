@@ -1,5 +1,6 @@
 """The model-based priors of residual RL in time, batched in torch: the reduced model's feedforward with preview
-(`FeedforwardPrior`) and that plus the filtered integral feedback (`IntegralPrior`).
+(`FeedforwardPrior`) and that plus the filtered integral feedback (`IntegralPrior`); `with_prior` sets a prior and
+its tuned settings on an `EnvConfig`.
 
 `FeedforwardPrior` is `controllers.feedforward.Feedforward` on `controllers.inverse.LevelInverse` (with continuation)
 for a batch of environments, each with its own payload: at the first decision of an episode the full bounded inverse
@@ -20,6 +21,8 @@ from __future__ import annotations
 
 import copy
 import math
+from dataclasses import replace
+from typing import Protocol
 
 import numpy as np
 import torch
@@ -31,6 +34,8 @@ from controllers.protocol import preview_needed
 from fidelity_levels.ik import IKSettings, StartTable, level_tip_jacobian, solve_ik
 from fidelity_levels.protocol import TorchLevel
 from softarm_fem import ArmSpec
+from softarm_fem.errors import SoftarmInputError
+from training.config import MODEL_BASED_PRIORS, EnvConfig
 
 
 def lead_targets(preview: torch.Tensor, period: float, lead: float) -> torch.Tensor:
@@ -256,8 +261,48 @@ class IntegralPrior:
         return u
 
 
+class PriorTuning(Protocol):
+    """What a model-based prior takes from the tuning at the loop's rate (`controllers.tuning.RateTuning`)."""
+
+    @property
+    def lead(self) -> float:
+        """[s] the feedforward's lead."""
+        ...
+
+    @property
+    def integral_gain(self) -> float:
+        """[1/s] the integral gain k_i."""
+        ...
+
+    @property
+    def filter_length(self) -> int:
+        """[control periods] the moving-average length M."""
+        ...
+
+
+def with_prior(env: EnvConfig, prior: str, rate: PriorTuning | None = None) -> EnvConfig:
+    """`env` with `prior`, and for a model-based prior its settings from the tuning at the loop's rate `rate`: the
+    lead, and for ``ff_integral`` its integral gain and filter length (`env` in time already, for those priors).
+
+    Raises:
+        SoftarmInputError: ``ff_integral`` without a tuning (and whatever `EnvConfig` refuses).
+    """
+    if prior not in MODEL_BASED_PRIORS or rate is None:
+        if prior == "ff_integral":
+            raise SoftarmInputError("prior 'ff_integral' needs its gain and filter length from softarm tune")
+        return replace(env, prior=prior)  # type: ignore[arg-type]  # checked by EnvConfig
+    integral = prior == "ff_integral"
+    return replace(
+        env,
+        prior=prior,  # type: ignore[arg-type]
+        prior_lead=float(rate.lead),
+        prior_gain=float(rate.integral_gain) if integral else None,
+        prior_filter_length=int(rate.filter_length) if integral else 1,
+    )
+
+
 ModelBasedPrior = FeedforwardPrior | IntegralPrior
 """A batched model-based prior in time."""
 
 
-__all__ = ["FeedforwardPrior", "IntegralPrior", "ModelBasedPrior", "lead_targets"]
+__all__ = ["FeedforwardPrior", "IntegralPrior", "ModelBasedPrior", "PriorTuning", "lead_targets", "with_prior"]

@@ -76,7 +76,7 @@ def test_iterations_cover_the_budget():
     [
         (EnvConfig, {"num_envs": 0}, "num_envs = 0 must be an integer >= 1"),
         (EnvConfig, {"num_envs": 8.0}, "num_envs = 8.0 must be an integer >= 1"),
-        (EnvConfig, {"prior": "pcc"}, "prior = 'pcc' is not one of ('ik', 'none', 'ff_reduced')"),
+        (EnvConfig, {"prior": "pcc"}, "prior = 'pcc' is not one of ('ik', 'none', 'ff_reduced', 'ff_integral')"),
         (EnvConfig, {"action_scale": 0.0}, "action_scale = 0.0 Pa must be a finite number > 0 Pa"),
         (EnvConfig, {"action_scale": math.nan}, "action_scale = nan Pa must be a finite number > 0 Pa"),
         (EnvConfig, {"payload_range": (0.2, 0.1)}, "payload_range[1] = 0.1 kg must be a finite number >= 0.2 kg"),

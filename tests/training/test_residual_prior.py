@@ -22,8 +22,8 @@ from fidelity_levels.reduced import ReducedModel
 from fidelity_levels.reduced_time import ModalLaw, ReducedTimeConfig, ReducedTimeModel
 from softarm_fem.errors import SoftarmInputError
 from tests.factories import tiny_time_train_config
-from training.config import EnvConfig, with_prior
-from training.feedforward_prior import FeedforwardPrior, IntegralPrior, lead_targets
+from training.config import EnvConfig
+from training.feedforward_prior import FeedforwardPrior, IntegralPrior, lead_targets, with_prior
 from training.policy import load_policy
 from training.runner import train
 from training.time_env import SoftArmTimeVecEnv

@@ -166,7 +166,8 @@ def run(args: argparse.Namespace) -> int:
 
     from fidelity_levels import TimePlant
     from softarm_fem.provenance import write_json
-    from training.config import RandomisationConfig, TrainConfig, with_prior
+    from training.config import RandomisationConfig, TrainConfig
+    from training.feedforward_prior import with_prior
     from training.runner import train
 
     check_device(args.device)

@@ -182,7 +182,8 @@ def train_config(
     Raises:
         SoftarmInputError: a model-based prior without a tuning.
     """
-    from training.config import RandomisationConfig, RunnerConfig, TrainConfig, with_prior
+    from training.config import RandomisationConfig, RunnerConfig, TrainConfig
+    from training.feedforward_prior import with_prior
 
     base = TrainConfig()
     env = base.env
