@@ -72,8 +72,10 @@ class FeedforwardPrior:
         fallback: bool = True,
     ) -> None:
         self.fallback = fallback
-        # a float64 copy: the evaluation's ff_reduced inverts the reduced model in float64
-        self.level = copy.deepcopy(level).double() if hasattr(level, "double") else level
+        # a float64 copy: the evaluation's ff_reduced inverts the reduced model in float64 (made outside inference
+        # mode, whoever builds it: its Jacobians are autograd passes)
+        with torch.inference_mode(False):
+            self.level = copy.deepcopy(level).double() if hasattr(level, "double") else level
         self.period = float(period)
         self.lead = default_lead(spec, self.period) if lead is None else float(lead)
         self.preview = preview_needed(self.period, self.lead)  # instants of the reference it reads
@@ -84,7 +86,9 @@ class FeedforwardPrior:
         lower, upper = spec.pressure_bounds
         self.lower = torch.as_tensor(np.asarray(lower), dtype=torch.float64, device=self.device)
         self.upper = torch.as_tensor(np.asarray(upper), dtype=torch.float64, device=self.device)
-        self._table = StartTable(self._tip, self.lower, self.upper, self.settings) if self.settings.table_size else None
+        with torch.inference_mode(False):
+            table = StartTable(self._tip, self.lower, self.upper, self.settings) if self.settings.table_size else None
+        self._table = table
         self._last: torch.Tensor | None = None
         self._last_target: torch.Tensor | None = None
         self.short = 0  # rows the continuation left short of the tolerance (a counter; solved again with fallback)
@@ -105,18 +109,13 @@ class FeedforwardPrior:
         tip, jac = level_tip_jacobian(self.level, p, m)
         return tip.double(), jac.double()
 
-    def _solve(self, targets: torch.Tensor, payloads: torch.Tensor, initial: torch.Tensor | None) -> torch.Tensor:
-        """The full bounded inverse (from the start table, or from `initial`)."""
-        res = solve_ik(
-            self._tip, targets, payloads, self.lower, self.upper, self.settings, initial=initial, table=self._table
-        )
-        return res.pressures
-
     def inverse(self, targets: torch.Tensor, payloads: torch.Tensor) -> torch.Tensor:
-        """The full bounded inverse of `targets` (B, 3) [m] at `payloads` (B,) [kg]: where an episode starts at rest
-        (the evaluation's start "reduced"). Shape: (B, 6) [Pa], float64."""
+        """The full bounded inverse of `targets` (B, 3) [m] at `payloads` (B,) [kg] from the start table, as
+        `fidelity_levels.ik.level_inverse`: where an episode starts at rest (the evaluation's start "reduced") and
+        every episode's first decision. Shape: (B, 6) [Pa], float64."""
         with torch.no_grad():
-            return self._solve(self._here(targets), self._here(payloads), None)
+            t, m = self._here(targets), self._here(payloads)
+            return solve_ik(self._tip, t, m, self.lower, self.upper, self.settings, table=self._table).pressures
 
     def start(
         self, preview: torch.Tensor, payloads: torch.Tensor, measured: torch.Tensor | None = None

@@ -48,6 +48,9 @@ def study(args: argparse.Namespace) -> dict[str, Any]:
         for r in json.loads(Path(path).read_text())["rows"]:
             learned = r["controller"].startswith(("rrl", "rl"))
             rows.append({**r, "controller": f"{r['controller']} ({suffix})" if suffix and learned else r["controller"]})
+    if args.reuse is not None:  # the gaps and crossings of an earlier run of this script, beside new evaluations
+        earlier = json.loads(Path(args.reuse).read_text())
+        return {"evaluation_rows": rows, **{k: earlier[k] for k in ("training_level_mae", "efficiency")}}
     level = make_level("reduced_time", spec, str(Path(args.calibration) / "reduced_time"))
     cfg = ladder_config(TimeEvaluationConfig(), spec, [])
     gaps = []
@@ -131,18 +134,32 @@ def page(doc: dict[str, Any]) -> list[str]:
                 f"- {c} on fixed targets ≤ {TARGET_FIXED_MM:g} mm over the last second: "
                 f"{'met' if max(settled) <= TARGET_FIXED_MM else 'MISSED'} ({_span(settled)} mm)."
             )
-    gaps = []
+    by_policy: dict[tuple[str, str], list[tuple[float, float]]] = {}
     for g in doc["training_level_mae"]:
         fe = cell.get((g["policy"], g["trajectory"], g["payload_g"]))
         if fe is not None:
-            gaps.append(fe - g["train_mae_mm"])
-    if gaps:
-        verdicts.append(
-            f"- sim-to-sim gap in time (FE in time − training level, same targets) ≤ {TARGET_GAP_MM:g} mm: "
-            f"{'met' if max(abs(x) for x in gaps) <= TARGET_GAP_MM else 'MISSED'} ({min(gaps):+.2f} to "
-            f"{max(gaps):+.2f} mm over the residual policies and RL)."
-        )
+            by_policy.setdefault((g["policy"], g["trajectory"]), []).append((g["train_mae_mm"], fe - g["train_mae_mm"]))
+    for name in dict.fromkeys(n for n, _ in by_policy):
+        if name.startswith("rrl_ff"):
+            mine = [gap for (n, _), pairs in by_policy.items() if n == name for _, gap in pairs]
+            verdicts.append(
+                f"- {name}: sim-to-sim gap in time (FE in time − training level, same targets) ≤ {TARGET_GAP_MM:g} "
+                f"mm: {'met' if max(abs(x) for x in mine) <= TARGET_GAP_MM else 'MISSED'} ({min(mine):+.2f} to "
+                f"{max(mine):+.2f} mm)."
+            )
     lines += ["Targets:", "", *verdicts, ""]
+    if by_policy:
+        lines += [
+            "The sim-to-sim gap in time, per policy: MAE on its own training level (the dynamic reduced model, same "
+            "moving targets) and the FE in time minus it [mm], over 0–300 g:",
+            "",
+            "| policy | trajectory | on the training level | gap |",
+            "|---|---|---|---|",
+        ]
+        for (name, traj), pairs in by_policy.items():
+            own, gap = [a for a, _ in pairs], [b for _, b in pairs]
+            lines.append(f"| {name} | {traj} | {_span(own)} | {min(gap):+.2f} to {max(gap):+.2f} |")
+        lines.append("")
     if doc["efficiency"]:
         lines += ["Training efficiency on the FE in time (held-out fixed targets, bisection over checkpoints):", ""]
         lines += [
@@ -151,21 +168,30 @@ def page(doc: dict[str, Any]) -> list[str]:
         ]
 
         def steps(interval: list[int] | None) -> str:
-            return "not within its budget" if interval is None else f"{interval[0]:,}–{interval[1]:,}"
+            if interval is None:
+                return "not within its budget"
+            if interval[0] == interval[1]:  # already at or below at the first checkpoint: the prior's doing
+                return f"≤ {interval[1]:,} (its first checkpoint)"
+            return f"{interval[0]:,}–{interval[1]:,}"
 
         for e in doc["efficiency"]:
             lines.append(
                 f"| {e['policy']} | {e['observation']} | {e['budget_env_steps']:,} | {e['wall_s']:.0f} | "
                 f"{steps(e['steps_to_5mm'])} | {steps(e['steps_to_2mm'])} |"
             )
-        lines.append("")
+        lines += [
+            "",
+            "Wall: each run's training time, with two jobs sharing the machine's two cores (not a benchmark).",
+            "",
+        ]
     return [*lines, END]
 
 
 def readme(doc: dict[str, Any]) -> list[str]:
-    """The README's compact block: each controller's MAE range over the payloads on both moving targets."""
+    """The README's compact block: each learned controller's MAE range over the payloads on both moving targets (the
+    model-based ones are in the README's block of the control study, on the same arm and targets)."""
     moving = _rows(doc, task="moving", plant="fem_time", effects="all", payload_told=True)
-    controllers = list(dict.fromkeys(r["controller"] for r in moving))
+    controllers = list(dict.fromkeys(r["controller"] for r in moving if r["controller"].startswith(("rrl", "rl"))))
     trajectories = list(dict.fromkeys(r["trajectory"] for r in moving))
     lines = [README_BEGIN, "", "| controller | " + " | ".join(f"moving {t}, 10 Hz" for t in trajectories) + " |"]
     lines.append("|" + "---|" * (len(trajectories) + 1))
@@ -174,7 +200,15 @@ def readme(doc: dict[str, Any]) -> list[str]:
             _span([r["mae_mm"] for r in moving if (r["controller"], r["trajectory"]) == (c, t)]) for t in trajectories
         ]
         lines.append(f"| {c} | " + " | ".join(spans) + " |")
-    lines += ["", "MAE [mm] on the FE in time over 0–300 g, from `docs/residual_in_time.json`.", "", README_END]
+    judged = [line for line in page(doc) if line.startswith("- ") and ("met" in line or "MISSED" in line)]
+    met = sum(": met" in line for line in judged)
+    lines += [
+        "",
+        f"MAE [mm] on the FE in time over 0–300 g, from `docs/residual_in_time.json`. Targets: {met} met, "
+        f"{len(judged) - met} missed.",
+        "",
+        README_END,
+    ]
     return lines
 
 
@@ -204,6 +238,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--policy", action="append", default=[], help="a policy directory for the gap (repeat)")
     p.add_argument("--efficiency", action="append", default=[], help="a run for the steps to 5 and 2 mm (repeat)")
     p.add_argument("--out", default="docs/residual_in_time.json", help="the study's JSON")
+    p.add_argument("--reuse", default=None, help="take the gaps and the crossings from this earlier --out")
     p.add_argument("--page", default=None, help="only write the generated block of this page from --out")
     p.add_argument("--readme", default=None, help="with --page: also the README's block")
     args = p.parse_args(argv)

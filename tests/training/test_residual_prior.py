@@ -123,6 +123,15 @@ def test_the_batched_integral_prior_decides_as_the_evaluations_ff_integral(model
         assert np.abs(corrections[-1]).max() > 1e3  # [Pa] and the integrator did act on the offset
 
 
+def test_the_prior_built_and_run_in_inference_mode_still_inverts(model, spec):
+    # an evaluation under torch.inference_mode builds the prior: its Jacobians are autograd passes all the same
+    reach = model.static.tip_position(np.array([[90e3, 30e3, 40e3, 50e3, 20e3, 60e3]]), np.array([0.1]))
+    with torch.inference_mode():
+        prior = FeedforwardPrior(model.static, spec, PERIOD)
+        p = prior.inverse(torch.as_tensor(reach), torch.tensor([0.1]))
+    np.testing.assert_allclose(model.static.tip_position(p.numpy(), np.array([0.1])), reach, atol=TOLERANCE)
+
+
 def test_lead_targets_interpolate_the_preview_and_hold_its_end():
     preview = torch.tensor([[[0.0, 0, 0], [1.0, 0, 0], [2.0, 0, 0]]])
     assert torch.equal(lead_targets(preview, 0.1, 0.15), torch.tensor([[1.5, 0, 0]]))
@@ -311,3 +320,19 @@ def test_the_efficiency_in_time_runs_the_residual_policy_on_the_fe_arm(residual_
     assert start == pytest.approx(np.linalg.norm(targets.double().numpy() - tip) * 1e3, rel=0, abs=1e-6)
     moved = fe_time_mae(policy, state, spec, tasks, steps=3, level=model)
     assert math.isfinite(moved) and abs(moved - start) > 1e-3  # the prior and its residual moved the arm
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
+def test_the_residual_mdp_runs_on_cuda_as_on_the_cpu(model):
+    # the same episodes on both devices: the prior's commands and the plant's tips within float tolerance
+    runs = []
+    for device in ("cpu", "cuda"):
+        env = SoftArmTimeVecEnv(model.with_effects(model.effects), INTEGRAL, device=device, seed=5)
+        commands = []
+        for _ in range(4):
+            env.step(torch.full((8, 6), 0.1, device=device))
+            commands.append(env.episodes.pressures.cpu())
+        runs.append((torch.stack(commands), env.tip.cpu()))
+        assert env.episodes.prior_command.device.type == device
+    torch.testing.assert_close(runs[1][0], runs[0][0], rtol=0, atol=1.0)  # [Pa]
+    torch.testing.assert_close(runs[1][1], runs[0][1], rtol=0, atol=1e-6)  # [m]
