@@ -1,4 +1,5 @@
-"""Training configurations small enough for a test to train a real rsl-rl policy in seconds on one CPU core.
+"""Training configurations small enough for a test to train a real rsl-rl policy in seconds on one CPU core, and the
+small dynamic model they train on in time.
 
 Every test that trains builds its configuration here, as `TrainConfig`'s defaults changed by `dataclasses.replace`,
 so a change to a default reaches every tiny run at once. Import with ``from tests.factories import ...``: pytest's
@@ -66,4 +67,22 @@ def tiny_time_train_config(*, env: Mapping[str, Any] | None = None, **overrides:
     return tiny_train_config(env={**in_time, **(env or {})}, **{**sizes, **overrides})
 
 
-__all__ = ["tiny_time_train_config", "tiny_train_config"]
+def modal_time_model(spec: Any, effects: Any = None) -> Any:
+    """The nominal static reduced map (no FE fit) with one constant bending mode per swing direction (1.2 / 1.4 Hz,
+    damping ratios 0.013 / 0.011): a `fidelity_levels.reduced_time.ReducedTimeModel` without any FE solve."""
+    import math
+
+    import torch
+
+    from fidelity_levels.reduced import ReducedModel
+    from fidelity_levels.reduced_time import ModalLaw, ReducedTimeConfig, ReducedTimeModel
+
+    law = ModalLaw(float(spec.pressure_bounds[1].max()), 1)
+    with torch.no_grad():
+        law.eig[:, 0] = torch.tensor([math.log(1.2), math.log(1.4)], dtype=torch.float64)
+        law.damping[:, 0] = torch.log(torch.tensor([0.013, 0.011], dtype=torch.float64))
+    config = ReducedTimeConfig() if effects is None else ReducedTimeConfig(effects=effects)
+    return ReducedTimeModel(ReducedModel(spec), law, config)
+
+
+__all__ = ["modal_time_model", "tiny_time_train_config", "tiny_train_config"]

@@ -18,10 +18,8 @@ from controllers.feedforward import Feedforward, default_lead
 from controllers.integral import FeedforwardIntegral, IntegralConfig
 from controllers.inverse import LevelInverse
 from controllers.tuning import RateTuning
-from fidelity_levels.reduced import ReducedModel
-from fidelity_levels.reduced_time import ModalLaw, ReducedTimeConfig, ReducedTimeModel
 from softarm_fem.errors import SoftarmInputError
-from tests.factories import tiny_time_train_config
+from tests.factories import modal_time_model, tiny_time_train_config
 from training.config import EnvConfig
 from training.feedforward_prior import FeedforwardPrior, IntegralPrior, lead_targets, with_prior
 from training.policy import load_policy
@@ -47,11 +45,7 @@ RESIDUAL = EnvConfig(
 @pytest.fixture(scope="module")
 def model(spec):
     """The nominal static reduced map with one bending mode per direction (1.2 / 1.4 Hz)."""
-    law = ModalLaw(float(spec.pressure_bounds[1].max()), 1)
-    with torch.no_grad():
-        law.eig[:, 0] = torch.tensor([math.log(1.2), math.log(1.4)], dtype=torch.float64)
-        law.damping[:, 0] = torch.log(torch.tensor([0.013, 0.011], dtype=torch.float64))
-    return ReducedTimeModel(ReducedModel(spec), law, ReducedTimeConfig())
+    return modal_time_model(spec)
 
 
 def _reference(model, payload: float, n: int = 24) -> np.ndarray:

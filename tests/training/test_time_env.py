@@ -16,12 +16,11 @@ from gymnasium.utils.env_checker import check_env
 from rsl_rl.env import VecEnv
 
 from fidelity_levels import PCCModel
-from fidelity_levels.reduced import ReducedModel
-from fidelity_levels.reduced_time import ModalLaw, ReducedTimeConfig, ReducedTimeModel
+from fidelity_levels.reduced_time import ReducedTimeModel
 from fidelity_levels.time_fe import Effects, replay
 from softarm_fem.errors import SoftarmInputError
 from softarm_fem.fe_model import ArmFEModel
-from tests.factories import tiny_time_train_config
+from tests.factories import modal_time_model, tiny_time_train_config
 from training.config import EnvConfig, RandomisationConfig
 from training.gym_env import SoftArmReachEnv
 from training.mdp import Tasks
@@ -43,13 +42,8 @@ TIME = EnvConfig(
 
 
 def _model(spec, effects: Effects | None = None) -> ReducedTimeModel:
-    """The nominal static reduced map (no FE fit) with one constant bending mode per direction (1.2 / 1.4 Hz)."""
-    law = ModalLaw(float(spec.pressure_bounds[1].max()), 1)
-    with torch.no_grad():
-        law.eig[:, 0] = torch.tensor([math.log(1.2), math.log(1.4)], dtype=torch.float64)
-        law.damping[:, 0] = torch.log(torch.tensor([0.013, 0.011], dtype=torch.float64))
-    config = ReducedTimeConfig() if effects is None else ReducedTimeConfig(effects=effects)
-    return ReducedTimeModel(ReducedModel(spec), law, config)
+    """The nominal static reduced map with one constant bending mode per direction (`modal_time_model`)."""
+    return modal_time_model(spec, effects)
 
 
 @pytest.fixture(scope="module")
