@@ -250,6 +250,11 @@ class EnvConfig:
             return 22 + 3 * self.preview_steps + (6 if self.residual_prior else 0)
         return OBS_DIMS[self.observation]
 
+    def reference_horizon(self, prior_preview: int = 0) -> int:
+        """Control instants [-] of the reference ahead that a loop must give: those the observation reads
+        (``preview_steps`` for ``"preview"``, else none) and those a model-based prior reads (`prior_preview`)."""
+        return max(self.preview_steps if self.observation == "preview" else 0, prior_preview)
+
     @property
     def residual_prior(self) -> bool:
         """True when the action is a residual on a model-based controller's command (see `Prior`)."""

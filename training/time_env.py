@@ -93,7 +93,7 @@ class TimeEpisodes:
         # the model-based prior's episode state is this batch's own (a held-out rollout runs beside training's)
         self.feedforward = ff = None if mdp.feedforward is None else mdp.feedforward.fresh()
         # instants of the reference ahead that the observation and the prior read
-        self.horizon = max(self.cfg.preview_steps if self.cfg.observation == "preview" else 0, ff.preview if ff else 0)
+        self.horizon = self.cfg.reference_horizon(ff.preview if ff else 0)
 
     def _timed(self, timing: TimeObservation) -> TimeObservation:
         """`timing` with the preview and the prior's command of this instant."""

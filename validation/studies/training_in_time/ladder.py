@@ -190,8 +190,7 @@ def _track(
     residual policy (a fresh copy of it runs these episodes)."""
     b = payloads.shape[0]
     p = start
-    cfg = mdp.cfg
-    horizon = max(cfg.preview_steps if cfg.observation == "preview" else 0, prior.preview if prior else 0)
+    horizon = mdp.cfg.reference_horizon(prior.preview if prior else 0)
     prior = None if prior is None else prior.fresh()
 
     def preview(k: int) -> torch.Tensor:  # the reference at instants k .. k + horizon, its end held
@@ -213,8 +212,8 @@ def _track(
         ahead = preview(k)
         base = p
         if prior is not None:
-            decide = prior.start if k == 0 else (lambda ref, _m, y: prior.step(ref, y))
-            base = decide(ahead, payloads, measured).to(mdp.dtype)
+            decided = prior.start(ahead, payloads, measured) if k == 0 else prior.step(ahead, measured)
+            base = decided.to(mdp.dtype)
         timing = dataclasses.replace(timing, preview=ahead, prior_command=base if prior is not None else None)
         obs = mdp.observe(measured, tgt, payloads, p, timing)
         p, applied, *_ = mdp.apply_action(base, policy(obs))

@@ -228,8 +228,7 @@ class PolicyController:
         self.policy = policy
         self.mdp = mdp
         self.prior = prior
-        env = mdp.cfg
-        self.preview = max(env.preview_steps if env.observation == "preview" else 0, prior.preview if prior else 0)
+        self.preview = mdp.cfg.reference_horizon(prior.preview if prior else 0)
         self._timing: TimeObservation | None = None
         self._last: torch.Tensor | None = None
         self._steps = 0
