@@ -430,6 +430,17 @@ class ArmFEModel:
         chain.solve_static()
         return chain.eigenfrequencies(count)
 
+    def damped_modes(
+        self, pressures: np.ndarray, payload: float = 0.0, count: int = 2, damping_time: float | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Damped natural frequencies [Hz] and damping ratios [-] of the `count` lowest underdamped modes, each
+        (count,), linearised about the static equilibrium with the arm's Kelvin-Voigt damping (`damping_time`, or
+        the given one [s]): the complex eigenvalues of the damped arm, lowest first."""
+        tau = self.damping_time() if damping_time is None else damping_time
+        chain = self.build_chain(pressures, payload, tau)
+        chain.solve_static()
+        return chain.damped_modes(count)
+
 
 def _copy(solution: FESolution, **changes) -> FESolution:
     """A copy of a solution with its own arrays (the kept solutions must not change with the caller's)."""

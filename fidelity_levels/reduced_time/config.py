@@ -71,7 +71,7 @@ class ReducedTimeFitConfig:
 
     train: TransientDesign = field(default_factory=lambda: TransientDesign(n=48, seed=0))
     holdout: TransientDesign = field(
-        default_factory=lambda: TransientDesign(n=6, seed=1, payload_levels=(0.0, 0.1, 0.2, 0.3))
+        default_factory=lambda: TransientDesign(n=6, duration=5.0, seed=1, payload_levels=(0.0, 0.1, 0.2, 0.3))
     )
     eigen_poses: int = 96  # [-] Sobol poses (pressures x payload 0-300 g) of the FE eigen-analyses
     eigen_per_task: int = 8  # [-] eigen-analyses per executor task

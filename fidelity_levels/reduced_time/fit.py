@@ -43,7 +43,8 @@ from .transients import (
 @dataclass(frozen=True)
 class TransientData:
     """FE transients with their tips: starts (B, 6) [Pa], commands (B, N, 6) [Pa], payload (B,) [kg], kinds (B,),
-    tips (N + 1, B, 3) [m] at the control instants from rest, and the FE wall time [s]."""
+    tips (N + 1, B, 3) [m] at the control instants from rest, the FE wall time [s], and the transients' names (B,)
+    and effective pressures (N + 1, B, 6) [Pa] where recorded."""
 
     starts: np.ndarray
     commands: np.ndarray
@@ -51,6 +52,8 @@ class TransientData:
     kinds: tuple[str, ...]
     tips: np.ndarray
     fe_seconds: float
+    names: tuple[str, ...] = ()
+    effective: np.ndarray | None = None
 
     @classmethod
     def from_runs(cls, transients: list[Transient], runs: list[dict[str, np.ndarray]]) -> TransientData:
@@ -61,6 +64,8 @@ class TransientData:
             kinds=tuple(t.kind for t in transients),
             tips=np.stack([r["tip"] for r in runs], 1),
             fe_seconds=float(sum(float(r["seconds"][0]) for r in runs)),
+            names=tuple(t.name for t in transients),
+            effective=np.stack([r["effective"] for r in runs], 1),
         )
 
 
