@@ -8,7 +8,7 @@ import contextlib
 import dataclasses
 import sys
 from collections.abc import Iterator
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from softarm_fem.errors import SoftarmInputError
 from validation.cli._common import (
@@ -71,8 +71,10 @@ def run(args: argparse.Namespace) -> int:
         print("softarm calibrate: --dynamics is deprecated and will be removed; use --in-time", file=sys.stderr)
     if args.in_time or args.dynamics:
         return run_in_time(args)
-    if args.transients is not None or args.reduced is not None:
-        raise SoftarmInputError("--transients and --reduced belong to --in-time; add --in-time or leave them out")
+    if args.transients is not None or args.reduced is not None or args.no_score:
+        raise SoftarmInputError(
+            "--transients, --reduced and --no-score belong to --in-time; add --in-time or leave them out"
+        )
     if args.samples < 16:
         raise SoftarmInputError(f"--samples {args.samples} is too small: at least 16 FE samples are needed")
     if args.scheduler is not None:
@@ -195,12 +197,19 @@ def add_in_time_options(p: argparse.ArgumentParser) -> None:
         default=None,
         help=f"with --in-time: training FE transients (default {d.train.n}; held out: {d.holdout.n} per payload)",
     )
+    p.add_argument(
+        "--no-score",
+        action="store_true",
+        help="with --in-time: skip the model score (chirps, trajectories, both rates, modes, error by cause; "
+        "~4 min of FE on 2 cores): only the per-payload held-out steps and ramps",
+    )
 
 
 def run_in_time(args: argparse.Namespace) -> int:
     """`softarm calibrate --in-time`: fit, score, print the per-payload table, write the artifact and JSON."""
     from fidelity_levels.reduced_time import ReducedTimeFitConfig
     from validation.studies.calibration.in_time import calibrate_in_time, write_outputs
+    from validation.studies.calibration.model_score import ModelScoreConfig
 
     if args.scheduler is not None:
         check_scheduler(args.scheduler)
@@ -212,9 +221,18 @@ def run_in_time(args: argparse.Namespace) -> int:
     spec = arm_from_args(args)
     static = args.reduced if args.reduced is not None else str(REDUCED_ARTIFACT)
     result = calibrate_in_time(
-        args.out, spec, static, cfg, scheduler=args.scheduler, workers=args.workers, log=out.print
+        args.out,
+        spec,
+        static,
+        cfg,
+        scheduler=args.scheduler,
+        workers=args.workers,
+        log=out.print,
+        score=None if args.no_score else ModelScoreConfig(),
     )
     print_in_time_report(result, out)
+    if result.score is not None:
+        print_model_score(result, out)
     write_outputs(result, args.out, args.json)
     out.print(f"artifact {result.artifact}; report {args.out}/calibration_time.json")
     return 0
@@ -246,6 +264,40 @@ def print_in_time_report(result: CalibrationInTimeResult, console: Console) -> N
         f"FE: {r.fe_transients} transients + {r.eigen_poses} eigen-analyses in {r.fe_seconds:.0f} s; fit "
         f"{r.fit_seconds:.0f} s; total {result.wall_seconds:.0f} s"
     )
+
+
+def print_model_score(result: CalibrationInTimeResult, console: Console) -> None:
+    """The model score: MAE/max per kind and rate, the horizon table, the error by cause, the targets."""
+    from rich.table import Table
+
+    assert result.score is not None
+    doc = result.score.to_json()
+    groups: dict[tuple[str, float], list[dict[str, Any]]] = {}
+    for r in doc["heldout"]:
+        groups.setdefault((r["kind"], r["control_hz"]), []).append(r)
+    tab = Table(title="the model on held-out FE transients, open loop [mm]")
+    for col in ("kind", "rate [Hz]", "n", "MAE (worst payload)", "max"):
+        tab.add_column(col, justify="right")
+    for (kind, hz), rows in sorted(groups.items()):
+        by: dict[float, list[float]] = {}
+        for r in rows:
+            by.setdefault(r["payload_g"], []).append(r["mae_mm"])
+        worst = max(sum(v) / len(v) for v in by.values())
+        tab.add_row(kind, f"{hz:g}", str(len(rows)), f"{worst:.2f}", f"{max(r['max_mm'] for r in rows):.1f}")
+    console.print(tab)
+    console.print(
+        "MAE over the first H s: " + ", ".join(f"{h['horizon_s']:g} s {h['mae_mm']:.2f} mm" for h in doc["horizon"])
+    )
+    causes = Table(title="error by cause (held-out steps and ramps at the fit's rate)")
+    for col in ("part", "its error", "MAE with the FE's in its place [mm]"):
+        causes.add_column(col)
+    for c in doc["causes"]:
+        err = "" if c["part_error"] is None else f"{c['part_error']:.3g} {c['unit']}"
+        causes.add_row(c["cause"], err, "" if c["mae_mm"] is None else f"{c['mae_mm']:.2f}")
+    console.print(causes)
+    for name, t in result.targets().items():
+        console.print(f"target {name} <= {t['target']:g}: {'met' if t['met'] else 'NOT met'} ({t['value']:.3g})")
+    console.print(f"model score: FE {doc['fe_s']:.0f} s, total {doc['wall_s']:.0f} s")
 
 
 SCHEDULER_CONNECT_S = 5.0

@@ -51,6 +51,7 @@ class PipelineConfig:
     time_holdout_per_payload: int | None = None  # [-] held-out FE transients per payload
     time_eigen_poses: int | None = None  # [-] FE eigen-analyses
     time_fit_iterations: int | None = None  # [-] L-BFGS iterations
+    time_model_score: bool = True  # score the model in time on held-out FE chirps, trajectories, both rates, modes
     # the fidelity ladder: one seed per prior on each further level (budgets in env steps)
     ladder: bool = True  # train on pcc and in time (with and without randomisation), evaluate on both FE plants
     pcc_rrl_steps: int = 200_000

@@ -135,13 +135,29 @@ def time_targets(summary: Any) -> list[str]:
         worst_cal = max(cal["heldout_mae_mm"].values())
         out.append(
             f"- dynamic reduced model, held-out FE transient MAE ≤ {cal['target_mae_mm']:g} mm at every payload: "
-            f"{'met' if cal['target_met'] else 'MISSED'} (worst {worst_cal:.2f} mm)."
+            f"{'met' if cal['target_met'] else 'MISSED'} (worst {worst_cal:.2f} mm{_model_score(cal)})."
         )
     minutes = summary.wall_s / 60.0
     if not summary.config.get("quick") and not summary.reused_stages:
         verdict = "met" if minutes <= TARGET_PIPELINE_MIN else "MISSED"
         out.append(f"- full pipeline ≤ {TARGET_PIPELINE_MIN:g} min on 2 cores: {verdict} ({minutes:.1f} min).")
     return out
+
+
+def _model_score(cal: dict[str, Any]) -> str:
+    """The model score's kinds, max and first-mode errors, as a clause (empty without a score)."""
+    score, targets = cal.get("score"), cal.get("targets")
+    if not score or not targets:
+        return ""
+    by: dict[str, list[float]] = {}
+    for r in score["heldout"]:
+        by.setdefault(r["kind"], []).append(r["mae_mm"])
+    kinds = ", ".join(f"{k} {sum(v) / len(v):.2f}" for k, v in by.items())
+    return (
+        f"; open loop by kind, mean: {kinds}; max {targets['heldout_max_mm']['value']:.1f} mm; first mode "
+        f"{targets['first_mode_hz_error_pct']['value']:.1f} % in frequency, "
+        f"{targets['first_mode_zeta_error_pct']['value']:.0f} % in damping off the FE's eigen-analysis"
+    )
 
 
 def residual_versus_best(

@@ -29,6 +29,7 @@ if TYPE_CHECKING:
     from fidelity_levels.reduced_time import ReducedTimeFitConfig
     from training.config import Prior
     from training.policy import TrainedPolicy
+    from validation.studies.calibration.model_score import ModelScoreConfig
     from validation.studies.evaluation.in_time.models import ControllerModels
     from validation.studies.evaluation.in_time.results import TimeReport
     from validation.studies.evaluation.in_time.run import TimeEvaluationConfig
@@ -51,6 +52,18 @@ def time_fit_config(config: PipelineConfig) -> ReducedTimeFitConfig:
         eigen_poses=base.eigen_poses if c.time_eigen_poses is None else c.time_eigen_poses,
         iterations=base.iterations if c.time_fit_iterations is None else c.time_fit_iterations,
     )
+
+
+def model_score_config(config: PipelineConfig) -> ModelScoreConfig | None:
+    """What the calibration in time scores its model on besides its held-out steps and ramps (None: nothing): the
+    full score (`softarm calibrate --in-time`'s), or with `quick` one workspace pose and the steps at 10 % only."""
+    from validation.studies.calibration.model_score import DEFAULT_SCORE, ModelScoreConfig
+
+    if not config.time_model_score:
+        return None
+    if config.quick:
+        return ModelScoreConfig(other_rates_hz=(), chirps=0, trajectories=(), mode_poses=1, scales=(0.1,))
+    return DEFAULT_SCORE
 
 
 def time_evaluation_config(config: PipelineConfig) -> TimeEvaluationConfig:
@@ -77,15 +90,16 @@ def calibrate_in_time_stage(ctx: PipelineContext, static_artifact: str) -> dict[
     from validation.studies.calibration.in_time import calibrate_in_time, write_outputs
 
     cfg = time_fit_config(ctx.config)
+    score = model_score_config(ctx.config)
     cal_dir = ctx.out / CALIBRATE_SUBDIR
-    key = stage_hash(ctx.spec, "calibrate_time", cfg, file_hash(static_artifact))
+    key = stage_hash(ctx.spec, "calibrate_time", cfg, score, file_hash(static_artifact))
     path = ctx.out / "calibration_time.json"
     if (hit := cached_stage(path, key)) is not None and Path(hit["artifact"]).exists():
         ctx.reuse("calibrate_time")
         return hit
     n = sum(d.n * len(d.payload_levels or (None,)) for d in (cfg.train, cfg.holdout))  # each pair at every level
     ctx.log(f"[calibrate in time] {n} FE transients, {cfg.eigen_poses} eigen-analyses, dynamic reduced model ...")
-    result = calibrate_in_time(cal_dir, ctx.spec, static_artifact, cfg, log=ctx.detail)
+    result = calibrate_in_time(cal_dir, ctx.spec, static_artifact, cfg, log=ctx.detail, score=score)
     document = write_outputs(result, cal_dir, None)
     write_json(path, with_key(document, key))
     return with_key(document, key)

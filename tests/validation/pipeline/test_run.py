@@ -141,6 +141,15 @@ def test_the_ladder_has_every_training_level_on_both_plants_and_the_gap_in_time(
             assert interval is None or 0 <= interval[0] <= interval[1] <= eff["budgets"][name]
         assert eff["runs"][name]["evaluated"], "no checkpoint was simulated on the FE in time"
     assert summary.calibration_time["fe_transients"] > 0 and "heldout_mae_mm" in summary.calibration_time
+    # the model scored as a model: a row per held-out transient, the horizon, modes and cause tables, the targets
+    score = summary.calibration_time["score"]
+    assert {r["kind"] for r in score["heldout"]} <= {"step", "ramp"} and len(score["heldout"]) == 4  # 1 x 4 g
+    assert [h["horizon_s"] for h in score["horizon"]] == [0.5, 1.0, 2.0, 5.0]
+    assert len(score["modes"]) == 4 and all(m["fe_hz"] > 0 and m["fe_zeta"] > 0 for m in score["modes"])
+    causes = {c["cause"].split(" (")[0]: c for c in score["causes"]}
+    assert causes["actuation and creep"]["part_error"] < 1e-6  # the torch ports equal the FE plant's models
+    assert set(summary.calibration_time["targets"]) == {
+        "heldout_mae_mm", "heldout_max_mm", "first_mode_hz_error_pct", "first_mode_zeta_error_pct"}  # fmt: skip
 
 
 def test_report_opens_with_the_headline_and_keeps_verification_for_the_appendix(quick_run):

@@ -13,7 +13,12 @@ from softarm_fem import default_arm
 from softarm_fem.errors import SoftarmInputError
 from validation.pipeline import Pipeline, PipelineConfig, PipelineContext
 from validation.pipeline.cache import cached_stage, stage_hash, with_key
-from validation.pipeline.stages_in_time import ladder_stage, time_evaluation_config, time_fit_config
+from validation.pipeline.stages_in_time import (
+    ladder_stage,
+    model_score_config,
+    time_evaluation_config,
+    time_fit_config,
+)
 from validation.pipeline.stages_static import verify_stage
 from validation.pipeline.variants import (
     LADDER_VARIANTS,
@@ -230,6 +235,13 @@ def test_the_configs_in_time_come_from_the_pipeline_sizes_alone():
 
     assert time_evaluation_config(PipelineConfig()) == TimeEvaluationConfig()
     assert time_fit_config(PipelineConfig()) == ReducedTimeFitConfig()
+    # the model score: `softarm calibrate --in-time`'s by default, a small one in the quick run, or none
+    from validation.studies.calibration.model_score import DEFAULT_SCORE
+
+    assert model_score_config(PipelineConfig()) == DEFAULT_SCORE
+    quick = model_score_config(PipelineConfig(quick=True))
+    assert quick is not None and (quick.trajectories, quick.other_rates_hz, quick.mode_poses) == ((), (), 1)
+    assert model_score_config(PipelineConfig(time_model_score=False)) is None
 
 
 def _ladder_document(rate_hz, controllers, own_mae):

@@ -1,11 +1,14 @@
 """`softarm calibrate --in-time`: FE transients -> the dynamic reduced model -> its held-out trajectory error.
 
 Thin layer over `fidelity_levels.reduced_time.fit_reduced_time`: loads the static reduced model, runs the FE work on
-one executor, writes the artifact to `OUT/reduced_time/` and the numbers (mm, g) to `OUT/calibration_time.json`.
+one executor, scores the model as a model on held-out FE transients (`model_score`: steps, ramps, chirps and the
+paper's trajectories at both control rates, the horizon and modes tables, the error by cause), writes the artifact
+to `OUT/reduced_time/` and the numbers (mm, g) to `OUT/calibration_time.json`.
 """
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -14,12 +17,17 @@ from typing import Any
 
 from fidelity_levels.reduced import ReducedModel
 from fidelity_levels.reduced_time import ReducedTimeFitConfig, ReducedTimeReport, fit_reduced_time
+from fidelity_levels.sweep import make_executor
 from softarm_fem.provenance import write_json
 from softarm_fem.spec import ArmSpec
 from validation.defaults import REDUCED_TIME_SUBDIR
+from validation.studies.calibration.model_score import DEFAULT_SCORE, ModelScore, ModelScoreConfig, score_model
 from validation.units import to_g, to_mm
 
 TARGET_MAE = 1e-3  # [m] held-out tip-trajectory MAE the dynamic model aims for, at every payload
+TARGET_MAX = 3e-3  # [m] and the largest held-out tip error at any instant
+TARGET_FREQUENCY = 0.02  # [-] first-mode frequency against the FE's eigen-analysis, at every workspace pose
+TARGET_DAMPING = 0.10  # [-] first-mode damping ratio against the FE's damped eigen-analysis
 
 
 @dataclass(frozen=True)
@@ -31,11 +39,27 @@ class CalibrationInTimeResult:
     report: ReducedTimeReport
     config: ReducedTimeFitConfig
     wall_seconds: float  # [s] the whole calibration, FE included
+    score: ModelScore | None = None  # the model scored as a model (None: not scored)
 
     @property
     def target_met(self) -> bool:
         """Every payload's held-out MAE is at or below `TARGET_MAE`."""
         return all(v <= TARGET_MAE for v in self.report.heldout_mae.values())
+
+    def targets(self) -> dict[str, dict[str, Any]]:
+        """The model score's targets, each {value, target, met} (empty without a score)."""
+        if self.score is None:
+            return {}
+        sc = self.score
+        freq = [abs(m["model_hz"] / m["fe_hz"] - 1.0) for m in sc.modes]
+        zeta = [abs(m["model_zeta"] / m["fe_zeta"] - 1.0) for m in sc.modes]
+        rows = {
+            "heldout_mae_mm": (to_mm(sc.worst("mae")), to_mm(TARGET_MAE)),
+            "heldout_max_mm": (to_mm(sc.worst("max")), to_mm(TARGET_MAX)),
+            "first_mode_hz_error_pct": (100.0 * max(freq, default=math.nan), 100.0 * TARGET_FREQUENCY),
+            "first_mode_zeta_error_pct": (100.0 * max(zeta, default=math.nan), 100.0 * TARGET_DAMPING),
+        }
+        return {k: {"value": float(v), "target": float(t), "met": bool(v <= t)} for k, (v, t) in rows.items()}
 
     def to_json(self) -> dict[str, Any]:
         """calibration_time.json: per-payload errors in mm keyed by payload in g, sizes, times."""
@@ -63,6 +87,7 @@ class CalibrationInTimeResult:
             "artifact": str(self.artifact),
             "static_artifact": str(self.static_artifact),
             "law": r.law,
+            **({} if self.score is None else {"score": self.score.to_json(), "targets": self.targets()}),
         }
 
 
@@ -75,18 +100,24 @@ def calibrate_in_time(
     scheduler: str | None = None,
     workers: int | None = None,
     log: Callable[[str], None] | None = None,
+    score: ModelScoreConfig | None = DEFAULT_SCORE,
 ) -> CalibrationInTimeResult:
-    """Fit and score the dynamic reduced model on the static artifact `static_path`; write its artifact.
+    """Fit the dynamic reduced model on the static artifact `static_path`, score it (`score`; None: only the
+    calibration's own per-payload score) and write its artifact.
 
     Raises:
         SoftarmInputError: no static artifact at `static_path`, or one for another arm.
     """
     t0 = time.perf_counter()
     static = ReducedModel.load(static_path, spec)
-    model, report, _ = fit_reduced_time(spec, static, config, scheduler=scheduler, workers=workers, log=log)
+    with make_executor(scheduler, workers) as executor:
+        model, report, data = fit_reduced_time(spec, static, config, executor=executor, log=log)
+        scored = None
+        if score is not None:
+            scored = score_model(spec, model, data["holdout"], config, executor, score, log)
     wall = time.perf_counter() - t0
     artifact = Path(out) / REDUCED_TIME_SUBDIR
-    partial = CalibrationInTimeResult(artifact, Path(static_path), report, config, wall)
+    partial = CalibrationInTimeResult(artifact, Path(static_path), report, config, wall, scored)
     model.save(artifact, static_path, {"report": partial.to_json()})
     return partial
 
@@ -102,7 +133,10 @@ def write_outputs(result: CalibrationInTimeResult, out: str | Path, json_path: s
 
 __all__ = [
     "REDUCED_TIME_SUBDIR",
+    "TARGET_DAMPING",
+    "TARGET_FREQUENCY",
     "TARGET_MAE",
+    "TARGET_MAX",
     "CalibrationInTimeResult",
     "calibrate_in_time",
     "write_outputs",
