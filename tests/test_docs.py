@@ -86,3 +86,24 @@ def test_the_residual_page_and_the_readme_are_what_the_residual_json_gives():
     again = "run python docs/studies/residual_in_time.py --page docs/residual_in_time.md --readme README.md"
     assert study.splice(page, study.BEGIN, study.END, study.page(doc)) == page, f"stale: {again}"
     assert study.splice(readme, study.README_BEGIN, study.README_END, study.readme(doc)) == readme, f"stale: {again}"
+
+
+DYNAMIC_JSON = DOCS / "dynamic_model.json"
+
+
+@pytest.mark.skipif(not DYNAMIC_JSON.is_file(), reason="no dynamic-model score published in docs/")
+def test_the_dynamic_model_blocks_are_what_the_dynamic_model_json_gives():
+    import json
+
+    from validation.studies.calibration.model_page import README_BEGIN, README_END, page, readme, splice
+
+    doc = json.loads(DYNAMIC_JSON.read_text())
+    modelling, text = (DOCS / "modelling.md").read_text(), README.read_text()
+    again = "run python docs/studies/dynamic_model.py --json docs/dynamic_model.json --page docs/modelling.md " + (
+        "--readme README.md"
+    )
+    assert splice(modelling, page(doc)) == modelling, f"stale: {again}"
+    assert splice(text, readme(doc), README_BEGIN, README_END) == text, f"stale: {again}"
+    # the published numbers hold what the page says of them
+    assert all(c["part_error"] is None or c["part_error"] >= 0 for c in doc["score"]["causes"])
+    assert {r["kind"] for r in doc["score"]["heldout"]} == {"step", "ramp", "chirp", "trajectory"}
