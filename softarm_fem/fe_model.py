@@ -430,16 +430,17 @@ class ArmFEModel:
         chain.solve_static()
         return chain.eigenfrequencies(count)
 
-    def damped_modes(
+    def modes(
         self, pressures: np.ndarray, payload: float = 0.0, count: int = 2, damping_time: float | None = None
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Damped natural frequencies [Hz] and damping ratios [-] of the `count` lowest underdamped modes, each
-        (count,), linearised about the static equilibrium with the arm's Kelvin-Voigt damping (`damping_time`, or
-        the given one [s]): the complex eigenvalues of the damped arm, lowest first."""
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The `count` lowest modes about one static equilibrium, each (count,): undamped eigenfrequencies [Hz] (as
+        `eigenfrequencies`: the dampers act on rates only, so the stiffness and the equilibrium are the same), and
+        damped natural frequencies [Hz] and damping ratios [-] of the underdamped modes (the complex eigenvalues with
+        the arm's Kelvin-Voigt damping, `damping_time`, or the given one [s]), lowest first."""
         tau = self.damping_time() if damping_time is None else damping_time
         chain = self.build_chain(pressures, payload, tau)
         chain.solve_static()
-        return chain.damped_modes(count)
+        return (chain.eigenfrequencies(count), *chain.damped_modes(count))
 
 
 def _copy(solution: FESolution, **changes) -> FESolution:

@@ -173,15 +173,16 @@ def solve_eigen(spec: ArmSpec, pressures: np.ndarray, payload: np.ndarray, setti
     return np.stack([model.eigenfrequencies(p, float(m), count=2) for p, m in zip(pressures, payload, strict=True)])
 
 
-def solve_damped(spec: ArmSpec, pressures: np.ndarray, payload: np.ndarray, settings: Any = None) -> np.ndarray:
-    """The damped eigen-analysis (n, 2, 2) at each pose: [damped frequency [Hz], damping ratio [-]] of the two
-    lowest modes (the first bending pair), the arm's Kelvin-Voigt damping on; task function."""
+def solve_modes(spec: ArmSpec, pressures: np.ndarray, payload: np.ndarray, settings: Any = None) -> np.ndarray:
+    """The eigen-analyses (n, 2, 3) at each pose, one static solve each: [undamped frequency [Hz], damped frequency
+    [Hz], damping ratio [-]] of the two lowest modes (the first bending pair), the arm's Kelvin-Voigt damping on;
+    task function."""
     from softarm_fem.fe_model import ArmFEModel
 
     model = ArmFEModel(spec, settings)
     tau = model.damping_time()
-    out = [model.damped_modes(p, float(m), 2, tau) for p, m in zip(pressures, payload, strict=True)]
-    return np.stack([np.stack([f, z], 1) for f, z in out])
+    out = [model.modes(p, float(m), 2, tau) for p, m in zip(pressures, payload, strict=True)]
+    return np.stack([np.stack(mode, 1) for mode in out])
 
 
 def solve_static(spec: ArmSpec, pressures: np.ndarray, payload: np.ndarray, settings: Any = None) -> np.ndarray:
@@ -216,7 +217,7 @@ __all__ = [
     "run_tasks",
     "simulate_transient",
     "sobol",
-    "solve_damped",
     "solve_eigen",
+    "solve_modes",
     "solve_static",
 ]

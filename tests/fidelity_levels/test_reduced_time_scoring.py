@@ -18,7 +18,7 @@ from fidelity_levels.reduced_time.scoring import (
     horizon_errors,
     swing_fit,
 )
-from fidelity_levels.reduced_time.transients import sobol, solve_damped
+from fidelity_levels.reduced_time.transients import sobol, solve_modes
 from softarm_fem.errors import SoftarmInputError
 from softarm_fem.spec import default_arm
 
@@ -145,12 +145,15 @@ def test_the_eigen_regression_matches_the_fe_eigen_analysis_at_three_new_poses_w
     fe = np.sort(solve_eigen(SPEC, pn, mn), axis=1)
     with torch.no_grad():
         model = law.eigenfrequencies(torch.as_tensor(pn) @ bending_matrix(SPEC).T, torch.as_tensor(mn)).numpy()
-    assert np.abs(model / fe - 1.0).max() <= 0.02  # the first-mode target
+    assert np.abs(model / fe - 1.0).max() <= 0.02  # the first-mode frequency target (docs/modelling.md)
 
 
 def test_the_damped_eigen_analysis_of_the_straight_arm_has_the_damping_of_its_description():
-    modes = solve_damped(SPEC, np.zeros((1, 6)), np.zeros(1))[0]  # [[f_d, zeta]] x 2, the first bending pair
+    analysis = solve_modes(SPEC, np.zeros((1, 6)), np.zeros(1))[0]  # [[f, f_d, zeta]] x 2, the first bending pair
+    modes = analysis[:, 1:]
     undamped = solve_eigen(SPEC, np.zeros((1, 6)), np.zeros(1))[0]
+    # one static solve for both analyses: the dampers act on rates only, so the undamped ones are the same
+    assert np.array_equal(analysis[:, 0], undamped)
     zeta = SPEC.material.damping_ratio
     # the Kelvin-Voigt time is set so that the gravity-free first mode has the spec's ratio; hanging under gravity
     # part of the stiffness is the undamped pendulum's, which lowers it (never raises it)

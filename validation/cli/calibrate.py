@@ -270,6 +270,8 @@ def print_model_score(result: CalibrationInTimeResult, console: Console) -> None
     """The model score: MAE/max per kind and rate, the horizon table, the error by cause, the targets."""
     from rich.table import Table
 
+    from validation.studies.calibration.model_page import payload_means
+
     assert result.score is not None
     doc = result.score.to_json()
     groups: dict[tuple[str, float], list[dict[str, Any]]] = {}
@@ -279,10 +281,7 @@ def print_model_score(result: CalibrationInTimeResult, console: Console) -> None
     for col in ("kind", "rate [Hz]", "n", "MAE (worst payload)", "max"):
         tab.add_column(col, justify="right")
     for (kind, hz), rows in sorted(groups.items()):
-        by: dict[float, list[float]] = {}
-        for r in rows:
-            by.setdefault(r["payload_g"], []).append(r["mae_mm"])
-        worst = max(sum(v) / len(v) for v in by.values())
+        worst = max(payload_means(rows).values())
         tab.add_row(kind, f"{hz:g}", str(len(rows)), f"{worst:.2f}", f"{max(r['max_mm'] for r in rows):.1f}")
     console.print(tab)
     console.print(

@@ -26,6 +26,14 @@ def _f(v: float | None, digits: int = 2) -> str:
     return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.{digits}f}"
 
 
+def payload_means(rows: list[dict[str, Any]]) -> dict[float, float]:
+    """Mean `mae_mm` of the held-out rows per `payload_g`."""
+    by: dict[float, list[float]] = {}
+    for r in rows:
+        by.setdefault(r["payload_g"], []).append(r["mae_mm"])
+    return {p: sum(v) / len(v) for p, v in by.items()}
+
+
 def _per_kind(heldout: list[dict[str, Any]]) -> list[str]:
     payloads = sorted({r["payload_g"] for r in heldout})
     rates = sorted({r["control_hz"] for r in heldout}, reverse=True)
@@ -36,10 +44,8 @@ def _per_kind(heldout: list[dict[str, Any]]) -> list[str]:
             rows = [r for r in heldout if r["kind"] == kind and r["control_hz"] == hz]
             if not rows:
                 continue
-            cells = []
-            for p in payloads:
-                v = [r["mae_mm"] for r in rows if r["payload_g"] == p]
-                cells.append(_f(sum(v) / len(v)) if v else "-")
+            means = payload_means(rows)
+            cells = [_f(means[p]) if p in means else "-" for p in payloads]
             worst = max(r["max_mm"] for r in rows)
             names = sorted({r["trajectory_or_step"] for r in rows}) if kind == "trajectory" else []
             label = f"{kind} ({', '.join(names)})" if names else f"{kind} ({len(rows) // len(payloads)} per payload)"
@@ -149,13 +155,9 @@ def readme(doc: dict[str, Any]) -> list[str]:
     rate = max(r["control_hz"] for r in score["heldout"])
     parts = []
     for kind in KIND_ORDER[::-1]:
-        by: dict[float, list[float]] = {}
-        for r in score["heldout"]:
-            if r["kind"] == kind and r["control_hz"] == rate:
-                by.setdefault(r["payload_g"], []).append(r["mae_mm"])
-        if by:
-            means = [sum(v) / len(v) for v in by.values()]
-            parts.append(f"{KIND_PLURAL[kind]} {min(means):.2f}-{max(means):.2f}")
+        means = payload_means([r for r in score["heldout"] if r["kind"] == kind and r["control_hz"] == rate])
+        if means:
+            parts.append(f"{KIND_PLURAL[kind]} {min(means.values()):.2f}-{max(means.values()):.2f}")
     t = doc["targets"]["heldout_mae_mm"]
     return [
         README_BEGIN,
@@ -179,4 +181,4 @@ def splice(text: str, block: list[str], begin: str = BEGIN, end: str = END) -> s
     return head + "\n".join(block) + tail
 
 
-__all__ = ["BEGIN", "END", "README_BEGIN", "README_END", "page", "readme", "splice"]
+__all__ = ["BEGIN", "END", "README_BEGIN", "README_END", "page", "payload_means", "readme", "splice"]

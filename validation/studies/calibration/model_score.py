@@ -35,7 +35,7 @@ import numpy as np
 import torch
 
 from fidelity_levels.reduced import ReducedModel, torch_threads
-from fidelity_levels.reduced_time import ReducedTimeModel, TransientData, rollout, simulate_transient, solve_eigen
+from fidelity_levels.reduced_time import ReducedTimeModel, TransientData, rollout, simulate_transient
 from fidelity_levels.reduced_time.config import ReducedTimeFitConfig
 from fidelity_levels.reduced_time.modes import bending_matrix
 from fidelity_levels.reduced_time.scoring import (
@@ -50,7 +50,7 @@ from fidelity_levels.reduced_time.transients import (
     TransientDesign,
     design_transients,
     sobol,
-    solve_damped,
+    solve_modes,
 )
 from softarm_fem.errors import SoftarmInputError
 from softarm_fem.spec import NUM_CHAMBERS, ArmSpec
@@ -147,7 +147,7 @@ def trajectory_transient(spec: ArmSpec, static: ReducedModel, name: str, payload
     from controllers import ControllerStart, Observation, preview_window
     from controllers.feedforward import Feedforward
     from controllers.inverse import LevelInverse
-    from validation.studies.evaluation.in_time.run import FINE_POINTS, LAP_TIMES, moving_targets
+    from validation.studies.evaluation.in_time.run import FINE_POINTS, LAP_TIMES, LOOKAHEAD, moving_targets
     from validation.trajectories import resolve_trajectory
 
     laps = dict(LAP_TIMES)
@@ -155,7 +155,7 @@ def trajectory_transient(spec: ArmSpec, static: ReducedModel, name: str, payload
         raise SoftarmInputError(f"trajectory '{name}' has no lap time; valid: {', '.join(laps)}")
     period = 1.0 / hz
     n = max(1, round(laps[name] * hz))
-    reference = moving_targets(resolve_trajectory(name, FINE_POINTS), np.arange(n + 1 + 100) / hz / laps[name])
+    reference = moving_targets(resolve_trajectory(name, FINE_POINTS), np.arange(n + 1 + LOOKAHEAD) / hz / laps[name])
     with torch_threads(1):
         ff = Feedforward("ff_reduced", LevelInverse(static, continuation=True), spec, period)
         first = ff.inverse.solve(reference[:1], payload)[0]
@@ -229,7 +229,10 @@ def score_model(
             sets[("held", hz, "")] = design_transients(spec, fit_config.holdout, 1.0 / hz)
         if cfg.chirps:
             sets[("chirp", hz, "")] = design_transients(spec, chirp_design, 1.0 / hz)
-    base = design_transients(spec, fit_config.holdout, 1.0 / fit_hz)
+    base = [
+        Transient(held.starts[b], held.commands[b], float(held.payload[b]), held.kinds[b], name, 1.0 / fit_hz)
+        for b, name in enumerate(held.names or tuple(f"{k} {i}" for i, k in enumerate(held.kinds)))
+    ]
     for s in cfg.scales:
         sets[("scaled", s, "")] = _scaled(base, s)
     poses = _mode_poses(spec, cfg)
@@ -246,8 +249,7 @@ def score_model(
     where_p = np.array([p for p, _ in poses] + [t.commands[-1] for t in base])
     where_m = np.array([m for _, m in poses] + [t.payload for t in base])
     chunks = [(where_p[i : i + 8], where_m[i : i + 8]) for i in range(0, len(where_m), 8)]
-    eig_futures = [executor.submit(solve_eigen, spec, p, m) for p, m in chunks]
-    damped_futures = [executor.submit(solve_damped, spec, p, m) for p, m in chunks]
+    mode_futures = [executor.submit(solve_modes, spec, p, m) for p, m in chunks]
     for key, fut in ff_futures.items():
         sets[key] = [f.result() for f in fut]
         futures[key] = _submit(executor, spec, sets[key])
@@ -259,8 +261,8 @@ def score_model(
     pred = trace["tip"]
     statics = static_solves(spec, held, trace, executor)
     data = {key: _collect(sets[key], fut) for key, fut in futures.items()}
-    eig = np.concatenate([f.result() for f in eig_futures])
-    damped = np.concatenate([f.result() for f in damped_futures])
+    fe_modes = np.concatenate([f.result() for f in mode_futures])  # (n, mode, [undamped Hz, damped Hz, zeta])
+    eig, damped = fe_modes[:, :, 0], fe_modes[:, :, 1:]
     fe_seconds = time.perf_counter() - t0
 
     rows = heldout_rows(pred, held, fit_hz)
