@@ -164,8 +164,9 @@ def identify_linear_arm(
     modes to their static targets, so dq/du = I at steady state (the 20 s term holds 4 % of it on the default arm).
     The default record (`default_record`, 31 s on the default arm) covers 1.5 times the slowest time constant.
 
-    The operating point should be bent (b_1 + b_2 != 0): at a straight pose the modal frame is undefined and the
-    model is not differentiable unless the in-plane and out-of-plane modes coincide.
+    The operating point should be bent (b_1 + b_2 != 0, or with radial swing axes the tip off the vertical through
+    the base): at a straight pose the modal frame is undefined and the model is not differentiable unless the
+    in-plane and out-of-plane modes coincide.
 
     Args:
         model: the dynamic reduced model, pressure form (its state is replaced: it is reset here).

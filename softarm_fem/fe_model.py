@@ -432,15 +432,17 @@ class ArmFEModel:
 
     def modes(
         self, pressures: np.ndarray, payload: float = 0.0, count: int = 2, damping_time: float | None = None
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The `count` lowest modes about one static equilibrium, each (count,): undamped eigenfrequencies [Hz] (as
-        `eigenfrequencies`: the dampers act on rates only, so the stiffness and the equilibrium are the same), and
-        damped natural frequencies [Hz] and damping ratios [-] of the underdamped modes (the complex eigenvalues with
-        the arm's Kelvin-Voigt damping, `damping_time`, or the given one [s]), lowest first."""
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The `count` lowest modes about one static equilibrium, lowest first: undamped eigenfrequencies [Hz]
+        (count,) (as `eigenfrequencies`: the dampers act on rates only, so the stiffness and the equilibrium are the
+        same), damped natural frequencies [Hz] and damping ratios [-] (count,) each of the underdamped modes (the
+        complex eigenvalues with the arm's Kelvin-Voigt damping, `damping_time`, or the given one [s]), and the tip's
+        direction of motion in each undamped mode, unit vectors in the world frame (count, 3) [-]."""
         tau = self.damping_time() if damping_time is None else damping_time
         chain = self.build_chain(pressures, payload, tau)
         chain.solve_static()
-        return (chain.eigenfrequencies(count), *chain.damped_modes(count))
+        freqs, tip_moves = chain.mode_displacements(count, -1)
+        return (freqs, *chain.damped_modes(count), tip_moves)
 
 
 def _copy(solution: FESolution, **changes) -> FESolution:

@@ -3,8 +3,9 @@ on held-out FE transients, and its error by cause.
 
     softarm calibrate --out DIR                                    # the static reduced model
     softarm calibrate --in-time --reduced DIR/reduced --out DIR    # the model in time, fitted and scored
+    softarm calibrate --in-time --reduced DIR/reduced --swing-axes radial --out RADIAL   # the other swing axes
     python docs/studies/dynamic_model.py --calibration DIR/calibration_time.json --out docs/dynamic_model.json \
-        --page docs/modelling.md --readme README.md
+        --alternative "swing axes radial=RADIAL/calibration_time.json" --page docs/modelling.md --readme README.md
 
 With ``--json docs/dynamic_model.json --page docs/modelling.md --readme README.md`` instead of ``--calibration`` it
 rewrites the blocks from the published JSON (`validation.studies.calibration.model_page`).
@@ -16,6 +17,7 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import Any
 
 PRIVATE = ("artifact", "static_artifact")  # this machine's paths: not part of the published numbers
 
@@ -30,11 +32,28 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", type=Path, help="a published JSON to write the page from")
     ap.add_argument("--page", type=Path, help="the page whose generated block to rewrite (docs/modelling.md)")
     ap.add_argument("--readme", type=Path, help="the README whose dynamic-model block to rewrite")
+    ap.add_argument(
+        "--alternative",
+        action="append",
+        default=[],
+        metavar="NAME=FILE",
+        help="with --calibration: another calibration_time.json of the same arm to compare with (repeatable)",
+    )
     args = ap.parse_args(argv)
-    if args.calibration is not None:
-        doc = {k: v for k, v in json.loads(args.calibration.read_text()).items() if k not in PRIVATE}
+
+    def published(path: Path) -> dict[str, Any]:
+        doc = {k: v for k, v in json.loads(path.read_text()).items() if k not in PRIVATE}
         if "score" not in doc:
-            ap.error(f"{args.calibration} has no model score: run softarm calibrate --in-time without --no-score")
+            ap.error(f"{path} has no model score: run softarm calibrate --in-time without --no-score")
+        return doc
+
+    if args.calibration is not None:
+        doc = published(args.calibration)
+        for item in args.alternative:
+            name, sep, path = item.partition("=")
+            if not sep or not name or not path:
+                ap.error(f"--alternative {item!r} must be NAME=FILE")
+            doc.setdefault("alternatives", {})[name] = published(Path(path))
         if args.out is not None:
             write_json(args.out, doc)
     elif args.json is not None:

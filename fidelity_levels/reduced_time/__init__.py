@@ -9,7 +9,8 @@ Per control period T (one command u held, `substeps` sub-intervals of h = T / su
 3. **Inertia: damped modes per swing direction** (`modes`, `model`). In the default `pressure` form the modes
    move the modules' bending pressures (module coordinates: mean and bending x, y per module,
    `modes.bending_matrix`); the means follow P_e at once (the axial modes are far above the control rate). Along
-   each direction d (in-plane: along the arm's bending direction b_1 + b_2; out-of-plane: across it) the two
+   each direction d (in-plane and out-of-plane, `config.SWING_AXES`: by default along the modules' bending
+   vectors b_1 + b_2 and across it; `radial`: along the tip's horizontal line from the base and across it) the two
    modules' bending coordinates are y = V eta, V = [[1, 1], [r_1, r_2]] (the first and the second bending mode),
 
        eta_j'' + 2 zeta_dj omega_dj eta_j' + omega_dj^2 (eta_j - V^-1 b_d(P_e)) = 0
@@ -37,7 +38,7 @@ Modules: `config`, `inputs`, `sensor`, `modes`, `model`, `transients`, `fit`, `a
 """
 
 from .artifact import ARTIFACT_FORMAT, REDUCED_TIME_ARTIFACT, read_metadata
-from .config import FORMS, ReducedTimeConfig, ReducedTimeFitConfig, RowVariation
+from .config import FORMS, SWING_AXES, ReducedTimeConfig, ReducedTimeFitConfig, RowVariation
 from .fit import ReducedTimeReport, TransientData, fit_reduced_time, rollout, trajectory_errors
 from .inputs import TorchActuation, TorchCreep
 from .model import ReducedTimeModel
@@ -49,6 +50,7 @@ __all__ = [
     "ARTIFACT_FORMAT",
     "FORMS",
     "REDUCED_TIME_ARTIFACT",
+    "SWING_AXES",
     "ModalLaw",
     "ReducedTimeConfig",
     "ReducedTimeFitConfig",

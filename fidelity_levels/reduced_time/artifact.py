@@ -81,6 +81,7 @@ def save_artifact(
         "static_artifact": os.path.relpath(static_path, path.resolve()),  # relative to this artifact's folder
         "static_metadata_sha256": static_meta["metadata_sha256"],
         "form": cfg.form,
+        "swing_axes": cfg.swing_axes,
         "substeps": cfg.substeps,
         "control_period_s": cfg.control_period,
         "law": model.law.to_dict(),
@@ -124,7 +125,8 @@ def load_artifact(
     Args:
         path: artifact directory.
         spec: the arm in use.
-        config: effects (and nothing else: form, substeps and control period are the artifact's); None: all on.
+        config: effects (and nothing else: form, swing axes, substeps and control period are the artifact's); None:
+            all on.
         map_location: torch device.
         static_path: the static artifact, if it moved (it must still be the one recorded).
 
@@ -138,7 +140,11 @@ def load_artifact(
         law = ModalLaw.from_dict(meta["law"])
         effects = config.effects if config is not None else Effects()
         cfg = ReducedTimeConfig(
-            form=meta["form"], effects=effects, substeps=meta["substeps"], control_period=meta["control_period_s"]
+            form=meta["form"],
+            effects=effects,
+            substeps=meta["substeps"],
+            control_period=meta["control_period_s"],
+            swing_axes=meta.get("swing_axes", "bending"),  # the only axes before artifacts recorded them
         )
     except (KeyError, TypeError, ValueError) as exc:
         raise DamagedFileError(f"dynamic reduced-model artifact {path} is incomplete: {exc}") from None

@@ -17,6 +17,12 @@ FORMS = ("pressure", "tip")
 q, so large swings follow the arm's curling geometry); `tip`: the tip itself, about the static map at the
 effective pressures (a linear oscillator in a radial / tangential / vertical frame)."""
 
+SWING_AXES = ("bending", "radial")
+"""The first bending pair's horizontal swing axes in the `pressure` form (in-plane on the higher frequency, the other
+across it). `bending`: along the sum of the two modules' bending vectors b_1 + b_2; `radial`: along the horizontal
+line from the base to the tip (the sagless PCC tip at the effective pressures), which is where the FE's eigenvectors
+of the pair move the tip (docs/modelling.md)."""
+
 
 @dataclass(frozen=True)
 class ReducedTimeConfig:
@@ -30,10 +36,15 @@ class ReducedTimeConfig:
     effects: Effects = field(default_factory=Effects)  # which effects are simulated (names as the FE time plant)
     substeps: int | None = None  # [-] sub-intervals per control period (None: the FE plant's, period / 0.01 s)
     control_period: float | None = None  # [s] seconds per control step (None: the arm's `control.period`)
+    swing_axes: str = "bending"  # [-] one of SWING_AXES (the pressure form's modal axes)
 
     def __post_init__(self) -> None:
         if self.form not in FORMS:
             raise SoftarmInputError(f"ReducedTimeConfig.form = {self.form!r}; forms are {', '.join(FORMS)}")
+        if self.swing_axes not in SWING_AXES:
+            raise SoftarmInputError(
+                f"ReducedTimeConfig.swing_axes = {self.swing_axes!r}; swing axes are {', '.join(SWING_AXES)}"
+            )
         if not isinstance(self.effects, Effects):
             raise SoftarmInputError(f"ReducedTimeConfig.effects = {self.effects!r} must be an Effects")
         if self.substeps is not None and not (isinstance(self.substeps, int) and 1 <= self.substeps <= 1000):
@@ -89,4 +100,4 @@ class ReducedTimeFitConfig:
                 raise SoftarmInputError(f"ReducedTimeFitConfig.{name} = {value!r} [-] must be an integer >= {low}")
 
 
-__all__ = ["FORMS", "ReducedTimeConfig", "ReducedTimeFitConfig", "RowVariation"]
+__all__ = ["FORMS", "SWING_AXES", "ReducedTimeConfig", "ReducedTimeFitConfig", "RowVariation"]

@@ -15,8 +15,10 @@ from typing import Any
 
 import torch
 
+from softarm_fem.chamber import chamber_lengths
 from softarm_fem.errors import SoftarmInputError
 from softarm_fem.fe_dynamics import DEFAULT_TIME_STEP
+from softarm_fem.kinematics import backbone_from_lengths
 from softarm_fem.spec import ArmSpec
 
 from ..reduced import ReducedModel
@@ -198,8 +200,7 @@ class ReducedTimeModel:
         target = pe @ self._bmat.T  # (n, B, 6) module coordinates of the effective pressures
         end = target[-1]
         omega, zeta = self.law(end, self._m)  # (B, direction, mode)
-        # modal axes, the same for both modules: in-plane along the arm's bending direction b_1 + b_2, out-of-plane
-        d = _unit(end[:, [1, 2]] + end[:, [4, 5]], 1e-9 * self.law.pressure_scale)
+        d = self._base_axis(pe[-1], end)  # modal axes, the same for both modules: in-plane and across it
         cx, cy = (d[:, i : i + 1].expand(-1, 2).contiguous() for i in range(2))  # (B, 2) each
         shape, shape_inv = self.law.shapes(end.dtype)
         vt, vti = shape.T.contiguous(), shape_inv.T.contiguous()
@@ -247,6 +248,31 @@ class ReducedTimeModel:
         tips = _along_path(a0, path, self._tip, tip)
         self._q = q_end
         return tips
+
+    def swing_axis(self, pressures: torch.Tensor) -> torch.Tensor:
+        """The in-plane swing's horizontal axis in the world frame (B, 3) [-] at effective pressures (B, 6) [Pa], as
+        `config.swing_axes` sets it (`config.SWING_AXES`); the out-of-plane swing is across it.
+
+        `radial`: the unit vector from the base to the tip, projected on the horizontal plane ((1, 0, 0) for a tip
+        on the vertical through the base). The FE's eigenvectors of the first bending pair move the tip radially
+        (the higher mode) and tangentially (the lower), within a few degrees where the pair is split. The tip here is
+        the PCC tip without sag: gravity moves the tip mostly vertically, so it keeps the azimuth to a few degrees, at
+        a tenth of the cost of a static-map call. `bending`: the sum of the modules' bending vectors b_1 + b_2 turned
+        into the world frame.
+        """
+        q = pressures @ bending_matrix(self.spec, pressures.dtype).to(pressures.device).T
+        axis = torch.cat([self._base_axis(pressures, q), torch.zeros_like(pressures[:, :1])], 1)
+        return axis @ pressures.new_tensor(self.spec.mounting.rotation).T  # base frame -> world
+
+    def _base_axis(self, pressures: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
+        """The in-plane swing axis (B, 2) in the base frame, where the bending coordinates live, at pressures (B, 6)
+        [Pa] (module coordinates q)."""
+        if self.config.swing_axes == "bending":
+            return _unit(q[:, [1, 2]] + q[:, [4, 5]], 1e-9 * self.law.pressure_scale)
+        tip = backbone_from_lengths(chamber_lengths(pressures, self.spec), self.spec, 1, 1).positions[:, -1]
+        radial = (tip - tip.new_tensor(self.spec.mounting.base_position)) * tip.new_tensor([1.0, 1.0, 0.0])
+        axis = radial @ pressures.new_tensor(self.spec.mounting.rotation)  # world -> base frame
+        return _unit(axis[:, :2], 1e-9)
 
     def _tip_form(self, pe: torch.Tensor, k0: int) -> torch.Tensor:
         """Modes on the tip about the static map at the effective pressures (one static call per step). Returns the

@@ -174,15 +174,15 @@ def solve_eigen(spec: ArmSpec, pressures: np.ndarray, payload: np.ndarray, setti
 
 
 def solve_modes(spec: ArmSpec, pressures: np.ndarray, payload: np.ndarray, settings: Any = None) -> np.ndarray:
-    """The eigen-analyses (n, 2, 3) at each pose, one static solve each: [undamped frequency [Hz], damped frequency
-    [Hz], damping ratio [-]] of the two lowest modes (the first bending pair), the arm's Kelvin-Voigt damping on;
-    task function."""
+    """The eigen-analyses (n, 2, 6) at each pose, one static solve each: [undamped frequency [Hz], damped frequency
+    [Hz], damping ratio [-], the tip's unit direction of motion (x, y, z) in the world frame] of the two lowest modes
+    (the first bending pair), the arm's Kelvin-Voigt damping on; task function."""
     from softarm_fem.fe_model import ArmFEModel
 
     model = ArmFEModel(spec, settings)
     tau = model.damping_time()
     out = [model.modes(p, float(m), 2, tau) for p, m in zip(pressures, payload, strict=True)]
-    return np.stack([np.stack(mode, 1) for mode in out])
+    return np.stack([np.concatenate([np.stack(mode[:3], 1), mode[3]], 1) for mode in out])
 
 
 def solve_static(spec: ArmSpec, pressures: np.ndarray, payload: np.ndarray, settings: Any = None) -> np.ndarray:

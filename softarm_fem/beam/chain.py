@@ -484,6 +484,15 @@ class BeamChain:
         self.assemble()
         return solver.eigenfrequencies(self.mbs, self.simulation_settings(1, False), count)
 
+    def mode_displacements(self, count: int = 2, node: int = -1) -> tuple[np.ndarray, np.ndarray]:
+        """Undamped eigenfrequencies [Hz] (count,) and the translation of `node` in each mode, as unit vectors in
+        the world frame (count, 3) [-] (the sign of a mode is arbitrary), at the current state, lowest first."""
+        self.assemble()
+        freqs, vectors = solver.eigenmodes(self.mbs, self.simulation_settings(1, False), count)
+        i = int(self._coord_index[self._check_node(node)])
+        moves = vectors[i : i + 3].T
+        return freqs, moves / np.maximum(np.linalg.norm(moves, axis=1, keepdims=True), 1e-300)
+
     def damped_modes(self, count: int = 1) -> tuple[np.ndarray, np.ndarray]:
         """Damped frequencies [Hz] and damping ratios [-] of the lowest `count` modes at the current state."""
         self.assemble()

@@ -229,16 +229,23 @@ def _modal_settings(ss: exu.SimulationSettings) -> exu.SimulationSettings:
 
 def eigenfrequencies(mbs: exu.MainSystem, ss: exu.SimulationSettings, count: int) -> np.ndarray:
     """Undamped eigenfrequencies [Hz] linearised at the current state, lowest first, shape (count,)."""
+    return eigenmodes(mbs, ss, count)[0]
+
+
+def eigenmodes(mbs: exu.MainSystem, ss: exu.SimulationSettings, count: int) -> tuple[np.ndarray, np.ndarray]:
+    """Undamped eigenfrequencies [Hz] (count,) and mode shapes (ODE2 coordinates, count) linearised at the current
+    state, lowest first."""
     _initial_from_current(mbs)
-    values, _ = exu.solver.ComputeODE2Eigenvalues(
+    values, vectors = exu.solver.ComputeODE2Eigenvalues(
         mbs, _modal_settings(ss), useSparseSolver=False, convert2Frequencies=False
     )
     # the constraints (clamp, Euler-parameter norms) are projected out by Exudyn's SVD nullspace, so no
     # spurious zero eigenvalues remain; abs() guards round-off of the lowest values
-    values = np.sort(np.abs(np.asarray(values, dtype=float)))
-    if len(values) < count:
+    values = np.abs(np.asarray(values, dtype=float))
+    order = np.argsort(values)[:count]
+    if len(order) < count:
         raise RuntimeError(f"only {len(values)} eigenvalues available, {count} requested")
-    return np.sqrt(values[:count]) / (2.0 * math.pi)
+    return np.sqrt(values[order]) / (2.0 * math.pi), np.asarray(vectors, dtype=float)[:, order]
 
 
 def damped_modes(mbs: exu.MainSystem, ss: exu.SimulationSettings, count: int) -> tuple[np.ndarray, np.ndarray]:
@@ -261,6 +268,7 @@ __all__ = [
     "dynamic_settings",
     "damped_modes",
     "eigenfrequencies",
+    "eigenmodes",
     "equilibrium_residual",
     "integrate_implicit",
     "ode2_rhs",

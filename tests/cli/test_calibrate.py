@@ -33,11 +33,13 @@ def test_both_spellings_reach_the_calibration_in_time(flag, tmp_path, capsys):
     )
 
 
-@pytest.mark.parametrize("option", [["--transients", "4"], ["--reduced", "somewhere"], ["--no-score"]])
+@pytest.mark.parametrize(
+    "option", [["--transients", "4"], ["--reduced", "somewhere"], ["--no-score"], ["--swing-axes", "radial"]]
+)
 def test_the_options_in_time_need_the_flag(option, capsys):
     code, lines = _run(["calibrate", *option], capsys)
     assert code == 2
     assert lines == [
-        "softarm calibrate: error: --transients, --reduced and --no-score belong to --in-time; add --in-time or "
-        "leave them out"
+        "softarm calibrate: error: --transients, --reduced, --swing-axes and --no-score belong to --in-time; add "
+        "--in-time or leave them out"
     ]

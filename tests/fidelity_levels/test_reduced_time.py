@@ -14,6 +14,7 @@ import torch
 
 from fidelity_levels.reduced import ReducedModel
 from fidelity_levels.reduced_time import (
+    SWING_AXES,
     ModalLaw,
     ReducedTimeConfig,
     ReducedTimeFitConfig,
@@ -30,6 +31,7 @@ from fidelity_levels.time_fe import Effects
 from softarm_fem.actuation import Actuation
 from softarm_fem.creep import Creep
 from softarm_fem.errors import SoftarmInputError
+from softarm_fem.provenance import with_digest
 from softarm_fem.sensing import TipSensor
 from softarm_fem.spec import default_arm
 
@@ -281,6 +283,30 @@ def test_artifact_round_trip_and_refusals(tmp_path):
     meta_path.write_text(json.dumps(meta))
     with pytest.raises(SoftarmInputError, match="digest"):
         ReducedTimeModel.load(tmp_path / "dyn", SPEC)
+
+
+def test_the_artifact_keeps_its_swing_axes_and_an_older_one_without_them_loads_with_the_bending_axes(tmp_path):
+    static_dir = STATIC.save(tmp_path / "static")
+    radial = ReducedTimeModel(STATIC, _law(1.1, 1.5, 0.03, modes=2), ReducedTimeConfig(swing_axes="radial"))
+    radial.save(tmp_path / "dyn", static_dir)
+    assert ReducedTimeModel.load(tmp_path / "dyn", SPEC).config.swing_axes == "radial"
+    meta_path = tmp_path / "dyn" / "metadata.json"
+    meta = json.loads(meta_path.read_text())
+    del meta["swing_axes"]  # as written before artifacts recorded them, with its digest
+    meta_path.write_text(json.dumps(with_digest(meta)))
+    assert ReducedTimeModel.load(tmp_path / "dyn", SPEC).config.swing_axes == "bending"
+    # the two axes differ where the modules bend different ways, and so do the models' steps
+    start = torch.zeros(1, 6, dtype=torch.float64)
+    u = torch.tensor([[150e3, 0.0, 0.0, 0.0, 150e3, 0.0]], dtype=torch.float64)
+    tips = []
+    with torch.no_grad():
+        for axes in SWING_AXES:
+            model = ReducedTimeModel(STATIC, radial.law, ReducedTimeConfig(swing_axes=axes))
+            model.reset(start, torch.zeros(1, dtype=torch.float64))
+            tips.append(torch.stack([model.step(u)[1] for _ in range(5)]))
+    assert not torch.allclose(tips[0], tips[1], atol=1e-4)
+    with pytest.raises(SoftarmInputError, match="swing_axes = 'tip'; swing axes are bending, radial"):
+        ReducedTimeConfig(swing_axes="tip")
 
 
 def test_artifact_refuses_a_replaced_static_model(tmp_path):

@@ -1,6 +1,7 @@
 """Tests for `fidelity_levels.reduced_time.scoring` and the transient designs the score adds: the swing estimator on
-exact damped sines, the horizon table's pooling, the rows' units, the substituted law, chirps; and the law's
-eigenfrequencies against the FE's eigen-analysis at three poses (slow: real FE eigen-analyses)."""
+exact damped sines, the horizon table's pooling, the rows' units, the substituted law, chirps, the swing axis; and
+the law's eigenfrequencies and the swing axis against the FE's eigen-analysis at three poses (slow: real FE
+eigen-analyses)."""
 
 from __future__ import annotations
 
@@ -10,7 +11,16 @@ import numpy as np
 import pytest
 import torch
 
-from fidelity_levels.reduced_time import ModalLaw, TransientData, TransientDesign, design_transients, solve_eigen
+from fidelity_levels.reduced import ReducedModel
+from fidelity_levels.reduced_time import (
+    ModalLaw,
+    ReducedTimeConfig,
+    ReducedTimeModel,
+    TransientData,
+    TransientDesign,
+    design_transients,
+    solve_eigen,
+)
 from fidelity_levels.reduced_time.modes import bending_matrix
 from fidelity_levels.reduced_time.scoring import (
     SubstitutedLaw,
@@ -21,6 +31,7 @@ from fidelity_levels.reduced_time.scoring import (
 from fidelity_levels.reduced_time.transients import sobol, solve_modes
 from softarm_fem.errors import SoftarmInputError
 from softarm_fem.spec import default_arm
+from validation.studies.calibration.model_causes import swing_axis_errors
 
 SPEC = default_arm()
 PERIOD = 0.1  # [s] the default arm's control period
@@ -149,8 +160,8 @@ def test_the_eigen_regression_matches_the_fe_eigen_analysis_at_three_new_poses_w
 
 
 def test_the_damped_eigen_analysis_of_the_straight_arm_has_the_damping_of_its_description():
-    analysis = solve_modes(SPEC, np.zeros((1, 6)), np.zeros(1))[0]  # [[f, f_d, zeta]] x 2, the first bending pair
-    modes = analysis[:, 1:]
+    analysis = solve_modes(SPEC, np.zeros((1, 6)), np.zeros(1))[0]  # [f, f_d, zeta, tip x, y, z] x the first pair
+    modes = analysis[:, 1:3]
     undamped = solve_eigen(SPEC, np.zeros((1, 6)), np.zeros(1))[0]
     # one static solve for both analyses: the dampers act on rates only, so the undamped ones are the same
     assert np.array_equal(analysis[:, 0], undamped)
@@ -161,3 +172,48 @@ def test_the_damped_eigen_analysis_of_the_straight_arm_has_the_damping_of_its_de
     assert np.all(modes[:, 0] < np.sort(undamped)) and np.allclose(
         modes[:, 0], np.sort(undamped) * np.sqrt(1 - modes[:, 1] ** 2), rtol=0.01
     )
+    # the straight hanging arm's bending pair swings the tip level (the bottom of a pendulum's arc), unit vectors
+    tip = analysis[:, 3:]
+    assert np.allclose(np.linalg.norm(tip, axis=1), 1.0) and np.all(np.abs(tip[:, 2]) < 1e-6)
+
+
+def _bent(phi1: float, phi2: float, share: float) -> np.ndarray:
+    """Pressures [Pa] that bend module 1 towards chamber angle phi1 and module 2 towards phi2 [rad] at `share` of the
+    bending range, about half the mean pressure."""
+    upper = float(SPEC.pressure_bounds[1].max())
+    q = np.zeros(6)
+    q[[0, 3]] = 0.5 * upper
+    q[1:3] = share * upper * np.array([math.cos(phi1), math.sin(phi1)])
+    q[4:6] = share * upper * np.array([math.cos(phi2), math.sin(phi2)])
+    p = q @ np.linalg.inv(bending_matrix(SPEC).numpy()).T
+    return np.clip(p, *SPEC.pressure_bounds)
+
+
+def _model(axes: str) -> ReducedTimeModel:
+    law = ModalLaw(float(SPEC.pressure_bounds[1].max()), 2)
+    return ReducedTimeModel(ReducedModel(SPEC), law, ReducedTimeConfig(swing_axes=axes))
+
+
+def test_the_swing_axis_is_along_a_single_module_bend_in_the_base_frame():
+    # both modules bent towards (or away from) one chamber: by symmetry the arm stays in that chamber's plane, so
+    # the in-plane axis in the base frame (where the bending coordinates live) is (cos phi, sin phi), up to sign
+    model = _model("radial")
+    angles = np.asarray(SPEC.segments[0].chamber_angles, dtype=float)
+    for phi in np.concatenate([angles, angles + math.pi]):
+        p = torch.as_tensor(_bent(phi, phi, 0.3)[None])
+        axis = model.swing_axis(p)[0].numpy() @ SPEC.mounting.rotation  # world -> base frame
+        assert axis[2] == pytest.approx(0.0, abs=1e-12)
+        assert abs(abs(axis[:2] @ np.array([math.cos(phi), math.sin(phi)])) - 1.0) < 1e-9
+
+
+@pytest.mark.slow
+def test_the_swing_axis_follows_the_fe_eigenvectors_of_the_first_pair():
+    # the modules bent different ways: the sum of their bending vectors is far from the tip's azimuth, the FE's
+    # higher mode still swings the tip radially; 10 deg: the sagless PCC tip's azimuth under gravity (95th
+    # percentile over the workspace 7 deg, docs/modelling.md) plus the eigenvectors' spread about the radial line
+    p = np.stack([_bent(0.3, 2.4, 0.35), _bent(-1.0, 0.9, 0.4), _bent(2.0, -2.5, 0.4)])
+    modes = solve_modes(SPEC, p, np.array([0.0, 0.1, 0.3]))
+    split, angle = swing_axis_errors(_model("radial"), p, modes[:, :, 0], modes[:, :, 3:])
+    assert split.all() and np.all(angle <= 10.0), angle
+    # the sum of the bending vectors misses them by more than the tolerance at every pose
+    assert np.all(swing_axis_errors(_model("bending"), p, modes[:, :, 0], modes[:, :, 3:])[1] > 10.0)

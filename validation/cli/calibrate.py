@@ -71,9 +71,9 @@ def run(args: argparse.Namespace) -> int:
         print("softarm calibrate: --dynamics is deprecated and will be removed; use --in-time", file=sys.stderr)
     if args.in_time or args.dynamics:
         return run_in_time(args)
-    if args.transients is not None or args.reduced is not None or args.no_score:
+    if args.transients is not None or args.reduced is not None or args.no_score or args.swing_axes is not None:
         raise SoftarmInputError(
-            "--transients, --reduced and --no-score belong to --in-time; add --in-time or leave them out"
+            "--transients, --reduced, --swing-axes and --no-score belong to --in-time; add --in-time or leave them out"
         )
     if args.samples < 16:
         raise SoftarmInputError(f"--samples {args.samples} is too small: at least 16 FE samples are needed")
@@ -176,7 +176,7 @@ def print_report(result: CalibrationResult, console: Console) -> None:
 
 def add_in_time_options(p: argparse.ArgumentParser) -> None:
     """`--in-time` and its options: the reduced model in time, fitted on FE transients about a static artifact."""
-    from fidelity_levels.reduced_time import ReducedTimeFitConfig
+    from fidelity_levels.reduced_time import SWING_AXES, ReducedTimeFitConfig
 
     d = ReducedTimeFitConfig()
     p.add_argument(
@@ -198,6 +198,13 @@ def add_in_time_options(p: argparse.ArgumentParser) -> None:
         help=f"with --in-time: training FE transients (default {d.train.n}; held out: {d.holdout.n} per payload)",
     )
     p.add_argument(
+        "--swing-axes",
+        choices=SWING_AXES,
+        default=None,
+        help=f"with --in-time: the modes' horizontal axes (default {d.model.swing_axes}; radial: where the FE's "
+        "eigenvectors swing the tip, docs/modelling.md)",
+    )
+    p.add_argument(
         "--no-score",
         action="store_true",
         help="with --in-time: skip the model score (chirps, trajectories, both rates, modes, error by cause; "
@@ -216,7 +223,9 @@ def run_in_time(args: argparse.Namespace) -> int:
     base = ReducedTimeFitConfig()
     cfg = base
     if args.transients is not None:
-        cfg = dataclasses.replace(base, train=dataclasses.replace(base.train, n=args.transients))
+        cfg = dataclasses.replace(cfg, train=dataclasses.replace(base.train, n=args.transients))
+    if args.swing_axes is not None:
+        cfg = dataclasses.replace(cfg, model=dataclasses.replace(base.model, swing_axes=args.swing_axes))
     out = console()
     spec = arm_from_args(args)
     static = args.reduced if args.reduced is not None else str(REDUCED_ARTIFACT)

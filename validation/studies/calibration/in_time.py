@@ -76,6 +76,7 @@ class CalibrationInTimeResult:
             "target_mae_mm": float(to_mm(TARGET_MAE)),
             "target_met": self.target_met,
             "form": self.config.model.form,
+            "swing_axes": self.config.model.swing_axes,
             "fe_transients": r.fe_transients,
             "heldout_transients_per_payload": self.config.holdout.n,
             "transient_duration_s": self.config.train.duration,

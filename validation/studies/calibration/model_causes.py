@@ -28,6 +28,8 @@ from softarm_fem.spec import ArmSpec
 if TYPE_CHECKING:
     from validation.studies.calibration.model_score import ModelScoreConfig
 
+PAIR_SPLIT = 0.02  # [-] relative split of the first bending pair above which its eigenvectors have defined axes
+
 
 def model_trace(model: ReducedTimeModel, data: TransientData) -> dict[str, np.ndarray]:
     """The model along `data`'s commands: tips (N + 1, B, 3) [m], dynamic poses as pressures and effective
@@ -99,6 +101,23 @@ def fe_first_pair(model: ReducedTimeModel, eig: np.ndarray, damped: np.ndarray) 
     return np.stack([omega, zeta], 2)
 
 
+def swing_axis_errors(
+    model: ReducedTimeModel, pressures: np.ndarray, eig: np.ndarray, axes: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The angle [deg] (n,) between the model's in-plane swing axis (`ReducedTimeModel.swing_axis`) and the tip's
+    horizontal direction in the FE's higher mode of the pair (eigenfrequencies `eig` (n, 2) [Hz], the tip's unit
+    motion `axes` (n, 2, 3)) at pressures (n, 6) [Pa], and where it is defined (n,): the pair split by at least
+    `PAIR_SPLIT` (a near-degenerate pair has no preferred axes) and the mode moving the tip horizontally."""
+    with torch.no_grad():
+        model_axis = model.swing_axis(torch.as_tensor(pressures, dtype=torch.float64)).numpy()[:, :2]
+    high = np.argmax(eig, axis=1)
+    horizontal = axes[np.arange(len(eig)), high, :2]
+    size = np.linalg.norm(horizontal, axis=1)
+    cos = np.abs((horizontal * model_axis).sum(1)) / np.maximum(size, 1e-12)
+    split = (eig.max(1) / eig.min(1) - 1.0 >= PAIR_SPLIT) & (size > 0.1)
+    return split, np.degrees(np.arccos(np.clip(cos, 0.0, 1.0)))
+
+
 def _mae(err: np.ndarray) -> float:
     return 1e3 * float(np.nanmean(err))
 
@@ -118,11 +137,14 @@ def error_by_cause(
     statics: dict[str, np.ndarray],
     end_eig: np.ndarray,
     end_damped: np.ndarray,
+    end_axes: np.ndarray,
     data: dict[tuple[str, float, str], TransientData],
     cfg: ModelScoreConfig,
 ) -> list[dict[str, Any]]:
     """The error-by-cause rows (mm, %): each part, its own error against the FE's value, and the held-out MAE with
-    the FE's value in its place (None where the part is not replaced but measured)."""
+    the FE's value in its place (None where the part is not replaced but measured). `end_eig` (n, 2) [Hz],
+    `end_damped` (n, 2, [Hz, -]) and `end_axes` (n, 2, 3) [-] are the FE's eigen-analyses at the transients' end
+    poses (`solve_modes`)."""
     pred = trace["tip"]
     err = tip_errors(pred, held)
     base = _mae(err)
@@ -177,6 +199,18 @@ def error_by_cause(
             frequency_pct=100.0 * float(df.mean()),
         ),
     ]
+    split, angle = swing_axis_errors(model, held.commands[:, -1], end_eig, end_axes)
+    rows.append(
+        _row(
+            f"first pair's swing axes (the FE's eigenvectors at the end poses where the pair is {100 * PAIR_SPLIT:g} "
+            "% or more apart)",
+            float(angle[split].mean()) if split.any() else None,
+            "deg (mean)",
+            None,
+            base,
+            poses=int(split.sum()),
+        )
+    )
     fits = swings(model, held, pred, cfg)
     if fits:
         rows.append(
@@ -220,4 +254,13 @@ def error_by_cause(
     return rows
 
 
-__all__ = ["error_by_cause", "fe_first_pair", "model_trace", "quasi_static", "static_solves", "swings"]
+__all__ = [
+    "PAIR_SPLIT",
+    "error_by_cause",
+    "fe_first_pair",
+    "model_trace",
+    "quasi_static",
+    "static_solves",
+    "swing_axis_errors",
+    "swings",
+]

@@ -82,6 +82,8 @@ def _causes(causes: list[dict[str, Any]]) -> list[str]:
             extra.append(f"frequency {c['frequency_pct']:.2f} %")
         if "relative_pct" in c:
             extra.append(f"MAE {c['relative_pct']:.2f} % of the travel")
+        if "poses" in c:
+            extra.append(f"{c['poses']} poses")
         if "outside_bounds_pct" in c:
             extra.append(f"{c['outside_bounds_pct']:.0f} % of the poses outside the bounds, left out")
         if extra:
@@ -137,7 +139,50 @@ def page(doc: dict[str, Any]) -> list[str]:
         t = targets[key]
         lines.append(f"- {text.format(t=t['target'])}: {'met' if t['met'] else 'MISSED'} ({t['value']:.3g})")
     lines.append(_calibration_time(doc))
-    return [*lines, "", END]
+    return [*lines, *_alternatives(doc), "", END]
+
+
+def _swing_axes(doc: dict[str, Any]) -> str:
+    return str(doc.get("swing_axes", "bending"))  # written before calibrations recorded them: the only axes then
+
+
+def _summary(doc: dict[str, Any]) -> dict[str, float | None]:
+    """The numbers one calibration is compared on: the targets' values, the steps and ramps at the fit's rate (the
+    cause table's first row) and the swing axes' angle to the FE's eigenvectors."""
+    causes = doc["score"]["causes"]
+    axes = [c for c in causes if c["cause"].startswith("first pair's swing axes")]
+    return {
+        **{key: t["value"] for key, t in doc["targets"].items()},
+        "steps_and_ramps_mm": causes[0]["mae_mm"],
+        "axis_deg": axes[0]["part_error"] if axes else None,
+    }
+
+
+def _alternatives(doc: dict[str, Any]) -> list[str]:
+    """The comparison with other calibrations of the same arm (`alternatives`: name -> a calibration JSON)."""
+    others = doc.get("alternatives", {})
+    if not others:
+        return []
+    lines = [
+        "",
+        "The same calibration with other model structures (`softarm calibrate --in-time` options), scored alike:",
+        "",
+        "| model | held-out MAE, worst payload [mm] | max [mm] | steps and ramps at the fit's rate [mm] | "
+        "first-mode frequency error [%] | damping error [%] | swing axes vs the FE's eigenvectors [deg] |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for name, d in [(f"defaults (swing axes {_swing_axes(doc)})", doc), *others.items()]:
+        v = _summary(d)
+        cells = [
+            v["heldout_mae_mm"],
+            v["heldout_max_mm"],
+            v["steps_and_ramps_mm"],
+            v["first_mode_hz_error_pct"],
+            v["first_mode_zeta_error_pct"],
+            v["axis_deg"],
+        ]
+        lines.append(f"| {name} | " + " | ".join("-" if c is None else f"{c:.3g}" for c in cells) + " |")
+    return lines
 
 
 def _calibration_time(doc: dict[str, Any]) -> str:

@@ -261,8 +261,8 @@ def score_model(
     pred = trace["tip"]
     statics = static_solves(spec, held, trace, executor)
     data = {key: _collect(sets[key], fut) for key, fut in futures.items()}
-    fe_modes = np.concatenate([f.result() for f in mode_futures])  # (n, mode, [undamped Hz, damped Hz, zeta])
-    eig, damped = fe_modes[:, :, 0], fe_modes[:, :, 1:]
+    fe_modes = np.concatenate([f.result() for f in mode_futures])  # (n, mode, [Hz, damped Hz, zeta, tip x, y, z])
+    eig, damped, axes = fe_modes[:, :, 0], fe_modes[:, :, 1:3], fe_modes[:, :, 3:]
     fe_seconds = time.perf_counter() - t0
 
     rows = heldout_rows(pred, held, fit_hz)
@@ -277,7 +277,7 @@ def score_model(
     horizon = horizon_errors([tip_errors(p, d) for d, p in fit_rate], 1.0 / fit_hz)
     n = len(poses)
     modes = _modes(model_fit, poses, eig[:n], damped[:n]) if poses else []
-    causes = error_by_cause(model_fit, held, trace, statics, eig[n:], damped[n:], data, cfg)
+    causes = error_by_cause(model_fit, held, trace, statics, eig[n:], damped[n:], axes[n:], data, cfg)
     score = ModelScore(rows, horizon, modes, causes, fe_seconds)
     score.wall_seconds = time.perf_counter() - t_start
     return score
