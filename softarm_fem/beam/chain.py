@@ -481,16 +481,14 @@ class BeamChain:
     def eigenfrequencies(self, count: int = 3) -> np.ndarray:
         """Undamped eigenfrequencies [Hz] of the chain linearised at its current state, lowest first, shape (count,)
         (Exudyn's `ComputeODE2Eigenvalues`, the constraints projected out)."""
-        self.assemble()
-        return solver.eigenfrequencies(self.mbs, self.simulation_settings(1, False), count)
+        return self.mode_displacements(count)[0]
 
     def mode_displacements(self, count: int = 2, node: int = -1) -> tuple[np.ndarray, np.ndarray]:
-        """Undamped eigenfrequencies [Hz] (count,) and the translation of `node` in each mode, as unit vectors in
-        the world frame (count, 3) [-] (the sign of a mode is arbitrary), at the current state, lowest first."""
+        """Undamped eigenfrequencies [Hz] (count,) and the translation of `node` in each mode as world-frame unit
+        vectors (count, 3) [-] (a mode's sign is arbitrary) at the current state, lowest first."""
         self.assemble()
         freqs, vectors = solver.eigenmodes(self.mbs, self.simulation_settings(1, False), count)
-        i = int(self._coord_index[self._check_node(node)])
-        moves = vectors[i : i + 3].T
+        moves = vectors[int(self._coord_index[self._check_node(node)]) + np.arange(3)].T
         return freqs, moves / np.maximum(np.linalg.norm(moves, axis=1, keepdims=True), 1e-300)
 
     def damped_modes(self, count: int = 1) -> tuple[np.ndarray, np.ndarray]:

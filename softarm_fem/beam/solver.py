@@ -227,11 +227,6 @@ def _modal_settings(ss: exu.SimulationSettings) -> exu.SimulationSettings:
     return ss
 
 
-def eigenfrequencies(mbs: exu.MainSystem, ss: exu.SimulationSettings, count: int) -> np.ndarray:
-    """Undamped eigenfrequencies [Hz] linearised at the current state, lowest first, shape (count,)."""
-    return eigenmodes(mbs, ss, count)[0]
-
-
 def eigenmodes(mbs: exu.MainSystem, ss: exu.SimulationSettings, count: int) -> tuple[np.ndarray, np.ndarray]:
     """Undamped eigenfrequencies [Hz] (count,) and mode shapes (ODE2 coordinates, count) linearised at the current
     state, lowest first."""
@@ -267,7 +262,6 @@ __all__ = [
     "StaticAttempt",
     "dynamic_settings",
     "damped_modes",
-    "eigenfrequencies",
     "eigenmodes",
     "equilibrium_residual",
     "integrate_implicit",
