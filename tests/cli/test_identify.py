@@ -17,7 +17,7 @@ from validation.studies.measurements.format import write_measurements
 
 REPORT_KEYS = {
     "parameters", "residual_rms_mm", "heldout_rms_mm", "heldout_by_payload", "identifiable", "unidentifiable",
-    "singular_values", "fe_solves", "wall_s", "series", "residual_verdict",
+    "singular_values", "fe_solves", "wall_s", "series", "residual_verdict", "jacobians", "stopping",
 }  # fmt: skip
 
 

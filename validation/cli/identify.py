@@ -153,7 +153,7 @@ def print_report(result: IdentificationResult, term: Console) -> None:
     term.print(
         f"{len(result.identifiable)} of {len(result.estimates)} parameters identified; {summary_line(result)}; "
         f"largest held-out static residual {to_mm(worst):.3f} mm"
-        + ("" if result.converged else f"; the fit did not converge: {result.message}"),
+        + f"; {result.jacobians} Jacobians, {'' if result.converged else 'the fit did not converge: '}{result.message}",
         soft_wrap=True,
     )
 

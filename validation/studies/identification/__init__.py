@@ -21,15 +21,24 @@ Step responses (a sample_id series of two or more rows) add what the statics can
 actuation time constant (and, when named, the dead time), fitted in a second stage on the time-domain FE plant.
 
 Modules: `parameters` (what can be fitted, and the least-squares variables), `identifiability` (standard errors,
-correlations, singular values; which parameters are unidentifiable), `fit` (`identify` and its `IdentifyConfig`),
-`stages` (one least-squares stage: screen, fit, refit; the propagation of the statics' uncertainty), `evaluator`
-(the FE side: observations, residual, finite-difference Jacobian), `result` (`IdentificationResult`), `output` (the
-files of an identification), `figure` (the held-out residual plot).
+correlations, singular values; which parameters are unidentifiable; when a fit is converged), `fit` (`identify`
+and its `IdentifyConfig`), `stages` (one least-squares stage: screen, fit, refit; the propagation of the statics'
+uncertainty), `evaluator` (the FE side: observations, residual, finite-difference Jacobian), `result`
+(`IdentificationResult`), `output` (the files of an identification), `figure` (the held-out residual plot).
 """
 
 from .figure import plot_residuals
 from .fit import FD_STEP, LOSSES, MAX_HOLDOUT, IdentifyConfig, identify
-from .identifiability import NULL_RATIO, SE_THRESHOLD, Statistics, Verdict, select, statistics
+from .identifiability import (
+    NULL_RATIO,
+    SE_THRESHOLD,
+    STEP_SE,
+    Statistics,
+    Verdict,
+    gauss_newton_step,
+    select,
+    statistics,
+)
 from .parameters import (
     DEFAULT_DYNAMIC_PARAMETERS,
     DEFAULT_PARAMETERS,
@@ -53,6 +62,7 @@ __all__ = [
     "NULL_RATIO",
     "PARAMETERS",
     "SE_THRESHOLD",
+    "STEP_SE",
     "IdentificationResult",
     "IdentifyConfig",
     "Parameter",
@@ -62,6 +72,7 @@ __all__ = [
     "Statistics",
     "Verdict",
     "apply_values",
+    "gauss_newton_step",
     "identify",
     "plot_residuals",
     "resolve_parameters",

@@ -7,7 +7,7 @@ from __future__ import annotations
 import time
 from collections import OrderedDict
 from collections.abc import Callable, Sequence
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -18,6 +18,7 @@ from softarm_fem.spec import ArmSpec
 from validation.studies.measurements.experiment import replay_series
 from validation.units import to_mm
 
+from .identifiability import STEP_SE, gauss_newton_step
 from .parameters import Parameter, apply_values
 from .result import rms
 
@@ -41,7 +42,8 @@ _MARGIN = 1e-6
 one starts at its lower bound 0)."""
 
 _TOLERANCES = {"ftol": 1e-6, "xtol": 1e-6, "gtol": 1e-8}
-# ftol 1e-6 of a cost ~ m / 2 stops within ~1 % of a standard error of the optimum; each iteration costs a Jacobian
+# scipy's relative tolerances, the fallback of `STEP_SE` (robust losses, a parameter held at a bound): ftol 1e-6 of a
+# cost ~ m / 2 stops within ~1 % of a standard error of the optimum; each iteration costs a Jacobian
 
 
 class Poses:
@@ -234,14 +236,36 @@ class Evaluator:
         return self.jacobian(self._full(z, self._base, self._active), self._active) / self.noise
 
     def fit(self, x: np.ndarray, active: Sequence[int], loss: str, max_nfev: int) -> tuple[np.ndarray, str, bool]:
-        """Least squares over the `active` parameters from x (the others held); returns (x*, message, converged)."""
+        """Least squares over the `active` parameters from x (the others held); returns (x*, message, converged).
+
+        With the "linear" loss the fit also stops, converged, at the first accepted point (the start included) whose
+        Gauss-Newton step is below `STEP_SE` standard errors in every parameter (`gauss_newton_step`, from the
+        Jacobian least_squares asked for there: no extra FE work); scipy's relative tolerances stop it otherwise.
+        A robust loss reweights the residuals, so the plain Gauss-Newton step says nothing of its optimum: there
+        only scipy's tolerances apply.
+        """
         from scipy.optimize import least_squares
 
         self._base, self._active, self._first = x.copy(), list(active), True
+        z0 = self._z0(x, self._active)
         lo, hi = self.lower[self._active] + _OFFSET, self.upper[self._active] + _OFFSET
+        stopped: list[float] = []
+
+        def small_step(z: np.ndarray) -> bool:
+            xz = self._full(z, self._base, self._active)
+            stopped[:] = [gauss_newton_step(self.jacobian(xz, self._active), self.residual(xz))]
+            return stopped[0] < STEP_SE
+
+        def callback(intermediate_result: Any) -> None:
+            if small_step(intermediate_result.x):
+                raise StopIteration
+
+        self._fun(z0)  # the start point's check of convergence (`_first`) before its Jacobian is taken
+        if loss == "linear" and small_step(z0):
+            return self._full(z0, self._base, self._active), self._stop_message(stopped[0], 0), True
         res = least_squares(
             self._fun,
-            self._z0(x, self._active),
+            z0,
             jac=self._jac,
             bounds=(lo, hi),
             method="trf",
@@ -249,11 +273,23 @@ class Evaluator:
             f_scale=ROBUST_SCALE,
             x_scale=1.0,
             max_nfev=max_nfev,
+            callback=callback if loss == "linear" else None,
             **_TOLERANCES,
         )
+        x_opt = self._full(res.x, self._base, self._active)
+        if res.status == -2:
+            return x_opt, self._stop_message(stopped[0], int(res.nfev)), True
         if res.status <= 0:
             self.log(f"  least squares stopped before converging: {res.message}")
-        return self._full(res.x, self._base, self._active), str(res.message), bool(res.status > 0)
+        return x_opt, str(res.message), bool(res.status > 0)
+
+    def _stop_message(self, ratio: float, nfev: int) -> str:
+        message = (
+            f"converged: the Gauss-Newton step is {ratio:.3f} standard errors at most (< {STEP_SE:g}) after "
+            f"{nfev} residual evaluations"
+        )
+        self.log(f"  {message}")
+        return message
 
 
 __all__ = ["PENALTY", "ROBUST_SCALE", "Evaluator", "Poses", "Series"]

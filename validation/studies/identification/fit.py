@@ -6,7 +6,8 @@ region reflective, with the parameters' bounds) minimises it with our own Jacobi
 step `Parameter.fd_step` (`FD_STEP` for the statics), whose FE evaluations (one task per parameter vector: a fresh
 FE model solving every fit sample, warm-started along `fidelity_levels.fem.warm_start_order`, so that a task's tips
 depend on its spec alone) run in parallel on `fidelity_levels.sweep.make_executor`. The trial point least_squares
-evaluated last is kept, so a Jacobian at an accepted point costs n tasks, not n + 1.
+evaluated last is kept, so a Jacobian at an accepted point costs n tasks, not n + 1. A fit stops at the first point
+whose Gauss-Newton step is below `identifiability.STEP_SE` standard errors in every parameter (`Evaluator.fit`).
 
 Which parameters the data determine is decided twice with `identifiability.select`. Before the fit (`screen`), from
 the start arm's Jacobian and the declared noise: a parameter that is hopeless already there is left out, because a

@@ -47,6 +47,11 @@ exact degeneracy, up to the finite-difference accuracy ~1e-5 of the columns the 
 NULL_MEMBER = 0.2
 """[-] a parameter whose component in a null singular vector exceeds this is named as part of the combination."""
 
+STEP_SE = 0.05
+"""[standard errors] a least-squares fit is converged when its Gauss-Newton step moves every parameter by less than
+this fraction of the parameter's standard error (`gauss_newton_step`): going on could move the estimates by a
+twentieth of their uncertainty at most, which no verdict or reported digit depends on."""
+
 
 @dataclass(frozen=True)
 class Statistics:
@@ -114,6 +119,26 @@ def statistics(
         corr = cov / np.outer(std, std)
     np.fill_diagonal(corr, 1.0)
     return Statistics(tuple(names), singular, vectors, std, norms, corr, s2, dof)
+
+
+def gauss_newton_step(jac: np.ndarray, residual: np.ndarray) -> float:
+    """The largest |dx_i| / std_x_i of the Gauss-Newton step dx = -J^+ r from the current point, in units of each
+    parameter's standard error (`statistics`, noise estimated from r): how far the linearised least squares would
+    still move the least determined estimate, relative to what the data can tell; 0 for a zero column.
+
+    Args:
+        jac: dr/dx at the current point, (m, n) [m per unit of x].
+        residual: r at the current point, (m,) [m].
+    """
+    jac = np.asarray(jac, dtype=float)
+    st = statistics(jac, residual, [str(i) for i in range(jac.shape[1])])
+    live = st.column_norms > 0.0
+    scaled = jac[:, live] / st.column_norms[live]
+    step = np.zeros(jac.shape[1])
+    step[live] = np.linalg.lstsq(scaled, -np.asarray(residual, dtype=float), rcond=None)[0] / st.column_norms[live]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(np.isfinite(st.std_x) & (st.std_x > 0), np.abs(step) / st.std_x, 0.0)
+    return float(ratio.max()) if ratio.size else 0.0
 
 
 @dataclass(frozen=True)
@@ -200,4 +225,13 @@ def _worst(
     )
 
 
-__all__ = ["NULL_RATIO", "SE_THRESHOLD", "Statistics", "Verdict", "select", "statistics"]
+__all__ = [
+    "NULL_RATIO",
+    "SE_THRESHOLD",
+    "STEP_SE",
+    "Statistics",
+    "Verdict",
+    "gauss_newton_step",
+    "select",
+    "statistics",
+]

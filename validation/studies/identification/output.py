@@ -57,7 +57,8 @@ def write_identification(
         ),
         f"fitted: {', '.join(result.identifiable) or 'none'}",
         *[f"left at the start value (unidentifiable): {n}: {r}" for n, r in result.unidentifiable.items()],
-        *([] if result.converged else [f"the fit stopped before converging: {result.message}"]),
+        f"the fit {'stopped' if result.converged else 'stopped before converging'} ({result.jacobians} Jacobians): "
+        f"{result.message}",
         *([] if result.residual_verdict is None else [f"NOT A RESULT TO TRUST: {result.residual_verdict}"]),
         "every other field is the start arm's",
         f"softarm version: {package_versions().get('softarm') or 'not installed'}",

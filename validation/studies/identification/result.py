@@ -187,6 +187,8 @@ class IdentificationResult:
             "wall_s": self.wall_s,
             "series": None if self.series is None else self.series.to_json(),
             "residual_verdict": self.residual_verdict,
+            "jacobians": self.jacobians,
+            "stopping": self.message,
         }
 
 

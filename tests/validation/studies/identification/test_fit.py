@@ -28,8 +28,10 @@ from validation.studies.identification import (
     NULL_RATIO,
     PARAMETERS,
     SE_THRESHOLD,
+    STEP_SE,
     IdentifyConfig,
     apply_values,
+    gauss_newton_step,
     identify,
     resolve_parameters,
     rotation_angles,
@@ -117,6 +119,26 @@ def test_standard_errors_are_those_of_linear_regression():
     assert st.singular_values[0] == 1.0 and st.dof == 57
 
 
+def test_the_gauss_newton_step_is_measured_in_standard_errors():
+    # linear y = A theta + e: from the OLS optimum the step is 0; from theta_hat + k std_i e_i it is -k std_i e_i
+    # exactly, and the standard errors there carry the residual's growth: s'^2 = s^2 + k^2 std_i^2 |A e_i|^2 / dof
+    rng = np.random.default_rng(6)
+    a = rng.normal(size=(60, 3)) * [1.0, 1e-3, 50.0]
+    y = a @ [0.5, -2.0, 0.01] + 0.1 * rng.normal(size=60)
+    theta, *_ = np.linalg.lstsq(a, y, rcond=None)
+    r = y - a @ theta
+    st = statistics(a, r, ["a", "b", "c"])
+    assert gauss_newton_step(a, r) < 1e-9
+    for i, k in ((0, 0.3), (1, 2.0), (2, 0.04)):
+        moved = theta.copy()
+        moved[i] += k * st.std_x[i]
+        r_moved = y - a @ moved
+        inflation = math.sqrt(1.0 + k**2 * st.std_x[i] ** 2 * np.dot(a[:, i], a[:, i]) / np.dot(r, r))
+        assert gauss_newton_step(a, r_moved) == pytest.approx(k / inflation, rel=1e-8)
+    # a column the residual does not depend on neither moves nor blocks the verdict
+    assert gauss_newton_step(np.column_stack([a, np.zeros(60)]), r) < 1e-9
+
+
 def test_an_exactly_degenerate_pair_loses_one_member_and_keeps_the_combination():
     rng = np.random.default_rng(4)
     a = rng.normal(size=(40, 3))
@@ -196,8 +218,10 @@ def test_a_perturbed_arm_is_identified_from_its_tips():
     result = identify(
         start, data, IdentifyConfig(("shear_modulus", "tip_mass"), holdout_fraction=0.5, noise=NOISE), workers=1
     )
-    print(f"FE solves {result.fe_solves}, Jacobians {result.jacobians}, {result.wall_s:.1f} s")
+    print(f"FE solves {result.fe_solves}, Jacobians {result.jacobians}, {result.wall_s:.1f} s, {result.message}")
     assert result.identifiable == ("shear_modulus", "tip_mass") and not result.unidentifiable
+    assert result.converged and result.message.startswith("converged: the Gauss-Newton step")
+    assert float(result.message.split(" step is ")[1].split()[0]) < STEP_SE
     for name, truth in (("shear_modulus", 110e3), ("tip_mass", 0.05)):
         e = result.estimate(name)
         assert e.std_error is not None and abs(e.value - truth) < 3 * e.std_error, (name, e)
