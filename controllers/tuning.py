@@ -8,25 +8,54 @@ from (the gain limit, the modal period). The procedure that fills it is `validat
 
 from __future__ import annotations
 
-import json
+import dataclasses
 import math
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
 from softarm_fem import ArmSpec
-from softarm_fem.errors import DamagedFileError, SoftarmInputError
+from softarm_fem.errors import SoftarmInputError
 from softarm_fem.provenance import (
     ArtifactKind,
     artifact_header,
     check_artifact,
     package_versions,
+    read_json,
     with_digest,
     write_json,
 )
+from softarm_fem.schema import NAME, SHA256, array, integer, number, obj
 
 TUNING_FILE = "tuning.json"
-TUNING_ARTIFACT = ArtifactKind("tuning", 1, "controller tuning", "tuned", "tune again with `softarm tune`", digest=True)
+_RATE = obj(
+    {
+        "control_hz": number(exclusive_minimum=0.0, maximum=1000.0),
+        "lead": number(minimum=0.0, maximum=10.0),
+        "first_mode_hz": number(exclusive_minimum=0.0),
+        "filter_length": integer(1, 10**4),
+        "integral_gain_limit": number(minimum=0.0),
+        "integral_gain": number(minimum=0.0),
+        "jacobian_gain_limit": number(minimum=0.0),
+        "jacobian_gain": number(minimum=0.0),
+        "gain_margin": number(exclusive_minimum=0.0),
+        "phase_margin_deg": number(minimum=-360.0, maximum=360.0),
+        "mpc_horizon": number(exclusive_minimum=0.0, maximum=60.0),
+    }
+)
+SCHEMA = obj(
+    {
+        "rates": array(_RATE, min_items=1, max_items=100),
+        "model": NAME | {"maxLength": 4096},
+        "model_digest": SHA256,
+        "poses": integer(1),
+        "procedure": {"type": "string"},
+    }
+)
+"""The fields `Tuning.load` reads (`softarm_fem.schema`)."""
+TUNING_ARTIFACT = ArtifactKind(
+    "tuning", 1, "controller tuning", "tuned", "tune again with `softarm tune`", digest=True, schema=SCHEMA
+)
 
 
 @dataclass(frozen=True)
@@ -87,21 +116,17 @@ class Tuning:
         """The tuning in `path`, checked against the arm.
 
         Raises:
-            SoftarmInputError: not a tuning file, made for another arm, edited or damaged.
+            SoftarmInputError: no such file, not a tuning file, edited, or made for another arm.
+            DamagedFileError: not JSON, or a field missing, mistyped or out of range.
         """
         p = Path(path)
-        try:
-            meta = json.loads(p.read_text())
-        except FileNotFoundError as exc:
-            raise SoftarmInputError(f"tuning file {p} does not exist: run `softarm tune`") from exc
-        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise DamagedFileError(f"{p} is not valid JSON ({exc}); tune again with `softarm tune`") from exc
-        check_artifact(meta, spec, TUNING_ARTIFACT, p)
-        try:
-            rates = tuple(RateTuning(**r) for r in meta["rates"])
-            return cls(rates, str(meta["model"]), str(meta["model_digest"]), int(meta["poses"]), str(meta["procedure"]))
-        except (KeyError, TypeError) as exc:
-            raise DamagedFileError(f"{p} lacks or mistypes a tuning field ({exc}); tune again") from exc
+        if not p.is_file():
+            raise SoftarmInputError(f"tuning file {p} does not exist: run `softarm tune`")
+        meta = read_json(p, TUNING_ARTIFACT.remedy)
+        check_artifact(meta, spec, TUNING_ARTIFACT, p)  # every field typed and in range (SCHEMA)
+        fields = {f.name for f in dataclasses.fields(RateTuning)}
+        rates = tuple(RateTuning(**{k: v for k, v in r.items() if k in fields}) for r in meta["rates"])
+        return cls(rates, str(meta["model"]), str(meta["model_digest"]), int(meta["poses"]), str(meta["procedure"]))
 
 
 __all__ = ["TUNING_ARTIFACT", "TUNING_FILE", "RateTuning", "Tuning"]

@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from softarm_fem.errors import DamagedFileError, SoftarmInputError
+from softarm_fem.schema import NAME, SPEC_HASH, check_schema, obj
 
 if TYPE_CHECKING:
     from softarm_fem.spec import ArmSpec
@@ -95,6 +96,19 @@ def json_default(obj: Any) -> Any:
     if isinstance(obj, Path):
         return str(obj)
     raise TypeError(f"cannot serialise {type(obj).__name__} to JSON")
+
+
+def read_json(path: str | Path, remedy: str) -> Any:
+    """The JSON value of the file `path` (an artifact's metadata: its schema checks the fields).
+
+    Raises:
+        DamagedFileError: not UTF-8, not JSON, nested too deeply, or an integer too long to read; naming `path` and
+            `remedy`.
+    """
+    try:
+        return json.loads(Path(path).read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, ValueError, RecursionError) as exc:  # JSONDecodeError is a ValueError
+        raise DamagedFileError(f"{path} is not valid JSON ({type(exc).__name__}: {exc}); {remedy}") from None
 
 
 def write_json(path: str | Path, obj: Any, sort_keys: bool = False) -> Path:
@@ -235,6 +249,7 @@ class ArtifactKind:
     made: str  # how it was made for an arm, for messages: "calibrated", "trained"
     remedy: str  # what to do about a mismatch: "recalibrate with `softarm calibrate`"
     digest: bool = False  # its metadata records `metadata_sha256`, a digest of every other entry (then required)
+    schema: Mapping[str, Any] | None = None  # JSON Schema of the fields its loader reads (`softarm_fem.schema`)
 
 
 def artifact_header(spec: ArmSpec, kind: ArtifactKind) -> dict[str, Any]:
@@ -252,7 +267,9 @@ def check_artifact(meta: object, spec: ArmSpec | None, kind: ArtifactKind, path:
     """Refuse an artifact whose header is not that of a `kind` artifact made for the arm `spec`.
 
     Checked in this order, so the message names the first thing wrong: `kind`, `format`, `metadata_sha256` (for a
-    kind that records it: the digest of every other entry, so an edited or damaged file is refused) and `spec_hash`.
+    kind that records it: the digest of every other entry, so an edited or damaged file is refused), the fields
+    against the kind's JSON Schema (`softarm_fem.schema`: type and range of every field its loader reads) and
+    `spec_hash`.
 
     Args:
         meta: the metadata as read from the file (any JSON value).
@@ -262,6 +279,7 @@ def check_artifact(meta: object, spec: ArmSpec | None, kind: ArtifactKind, path:
 
     Raises:
         SoftarmInputError: one line naming `path`, the key, what it holds and what was expected.
+        DamagedFileError: a field against the schema (one line: the file, the field's JSON path, what it holds).
     """
     if not isinstance(meta, Mapping):
         raise SoftarmInputError(f"{path} holds {type(meta).__name__}, not a {kind.title}'s metadata (a JSON object)")
@@ -280,6 +298,8 @@ def check_artifact(meta: object, spec: ArmSpec | None, kind: ArtifactKind, path:
                 f"{path} does not match its recorded digest: 'metadata_sha256' is {recorded!r}, its content hashes "
                 f"to {actual!r} (edited or damaged); {kind.remedy}"
             )
+    header = obj({"spec_hash": SPEC_HASH, "spec_name": NAME})
+    check_schema(meta, {"allOf": [header, kind.schema or {}]}, path, kind.remedy)
     if spec is not None and meta.get("spec_hash") != spec.spec_hash:
         raise SoftarmInputError(
             f"{path} was {kind.made} for arm {meta.get('spec_name')!r} ('spec_hash' {meta.get('spec_hash')!r}), "

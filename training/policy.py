@@ -24,7 +24,6 @@ the sim-to-sim gap on ``fem``) uses exactly the training MDP::
 
 from __future__ import annotations
 
-import json
 import re
 from collections.abc import Callable
 from pathlib import Path
@@ -41,8 +40,10 @@ from softarm_fem.provenance import (
     check_finite_tensors,
     check_sha256,
     load_tensors,
+    read_json,
     sha256_file,
 )
+from softarm_fem.schema import NAME, SHA256, integer, obj
 from training.config import TrainConfig, config_from_dict, to_rsl_rl_dict
 from training.evaluation import RolloutResult, rollout
 from training.mdp import ACTION_DIM, OBS_DIM, ReachMDP, Tasks, TipMap, TorchPrior, TorchTipMap, torch_plant
@@ -169,10 +170,43 @@ class TrainedPolicy:
         return rollout(self, mdp, tasks, steps)
 
 
-POLICY_ARTIFACT = ArtifactKind("policy", POLICY_FORMAT, "policy directory", "trained", "retrain it", digest=True)
+CHECKPOINT_NAME = re.compile(r"model_[A-Za-z0-9_]+\.pt", re.ASCII)
+"""A checkpoint's file name as training writes it (model_final.pt, model_latest.pt, model_120.pt)."""
+ONNX_FILE = "policy.onnx"
+
+_RUN_SCHEMA = obj({"level": NAME, "prior": NAME, "seed": integer(0)})
+POLICY_ARTIFACT = ArtifactKind(
+    "policy",
+    POLICY_FORMAT,
+    "policy directory",
+    "trained",
+    "retrain it",
+    digest=True,
+    schema={
+        "allOf": [
+            _RUN_SCHEMA,
+            obj(
+                {
+                    # the checkpoint is a file of this directory: a name, never a path that leads out of it
+                    "checkpoint": {"type": "string", "pattern": f"^{CHECKPOINT_NAME.pattern}$"},
+                    "onnx": {"const": ONNX_FILE},
+                    "sha256": obj({"config.json": SHA256, ONNX_FILE: SHA256}) | {"additionalProperties": SHA256},
+                    "env_steps": integer(0),
+                }
+            ),
+        ]
+    },
+)
 """policy.json: the header, the hashes of the checkpoint, the ONNX file and config.json, and a digest of itself."""
 
-TRAINING_RUN = ArtifactKind("policy", POLICY_FORMAT, "training run", "trained", "start a new run with another --out")
+TRAINING_RUN = ArtifactKind(
+    "policy",
+    POLICY_FORMAT,
+    "training run",
+    "trained",
+    "start a new run with another --out",
+    schema={"allOf": [_RUN_SCHEMA, obj({"train_config": {"type": "object"}})]},
+)
 """config.json of a run directory (rewritten at every resume, so it carries no digest of its own)."""
 
 
@@ -202,16 +236,9 @@ def load_policy(directory: str | Path, spec: ArmSpec, device: str = "cpu") -> Tr
     meta_path = directory / "policy.json"
     if not meta_path.is_file():
         raise SoftarmInputError(f"{meta_path} not found: {directory} is not a finished softarm training run")
-    meta = _read_json(meta_path)
-    check_arm(meta, spec, directory)
-    hashes, checkpoint = meta.get("sha256"), meta.get("checkpoint")
-    if not isinstance(hashes, dict):
-        raise DamagedFileError(f"{meta_path} records no SHA-256 table ('sha256': {hashes!r}): it is damaged")
-    # the checkpoint is a file of this directory: a name, never a path that leads out of it
-    if not (isinstance(checkpoint, str) and CHECKPOINT_NAME.fullmatch(checkpoint)):
-        raise DamagedFileError(
-            f"{meta_path}: checkpoint {checkpoint!r} is not a checkpoint file name of this directory (model_*.pt)"
-        )
+    meta = read_json(meta_path, POLICY_ARTIFACT.remedy)
+    check_arm(meta, spec, directory)  # every field it reads typed and in range (POLICY_ARTIFACT's schema)
+    hashes, checkpoint = meta["sha256"], meta["checkpoint"]
     config_path = directory / "config.json"
     want = {name: check_sha256(hashes.get(name), name, meta_path) for name in ("config.json", checkpoint, ONNX_FILE)}
     for name in ("config.json", ONNX_FILE):  # the ONNX file is the one people deploy: checked as the weights are
@@ -220,7 +247,7 @@ def load_policy(directory: str | Path, spec: ArmSpec, device: str = "cpu") -> Tr
                 f"{directory / name} is missing or does not match the SHA-256 recorded in policy.json: it was changed"
             )
     try:
-        cfg = config_from_dict(_read_json(config_path)["train_config"])
+        cfg = config_from_dict(read_json(config_path, POLICY_ARTIFACT.remedy)["train_config"])
     except (KeyError, TypeError, ValueError) as exc:
         raise DamagedFileError(f"{config_path} is incomplete or mistyped ({type(exc).__name__}: {exc})") from None
     actor = build_actor(cfg, device)
@@ -233,23 +260,6 @@ def load_policy(directory: str | Path, spec: ArmSpec, device: str = "cpu") -> Tr
     except (KeyError, TypeError, RuntimeError) as exc:
         raise SoftarmInputError(f"{directory / checkpoint} does not hold this policy's actor ({exc})") from exc
     return TrainedPolicy(directory, cfg, meta, actor)
-
-
-CHECKPOINT_NAME = re.compile(r"model_[A-Za-z0-9_]+\.pt", re.ASCII)
-"""A checkpoint's file name as training writes it (model_final.pt, model_latest.pt, model_120.pt)."""
-ONNX_FILE = "policy.onnx"
-
-
-def _read_json(path: Path) -> Any:
-    """The JSON of `path`.
-
-    Raises:
-        DamagedFileError: not JSON, not UTF-8, or nested too deeply to read.
-    """
-    try:
-        return json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as exc:
-        raise DamagedFileError(f"{path} is not valid JSON ({type(exc).__name__}: {exc})") from None
 
 
 def export_onnx(actor: torch.nn.Module, path: str | Path, obs_dim: int = OBS_DIM) -> Path:

@@ -8,7 +8,6 @@ normalisation, the SHA-256 of `weights.pt` and whatever the caller adds (dataset
 from __future__ import annotations
 
 import dataclasses
-import json
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -24,10 +23,12 @@ from softarm_fem.provenance import (
     check_sha256,
     load_tensors,
     package_versions,
+    read_json,
     save_tensors,
     with_digest,
     write_json,
 )
+from softarm_fem.schema import SHA256, array, integer, number, obj
 from softarm_fem.spec import ArmSpec
 
 from .config import ReducedConfig
@@ -36,6 +37,30 @@ if TYPE_CHECKING:
     from .model import ReducedModel
 
 ARTIFACT_FORMAT = 3  # 3: the shared artifact header (kind, spec_hash, ...); 2: lambda-consistent tangent stiffness
+SCHEMA = obj(
+    {
+        "config": obj(
+            {
+                "points_per_arc": integer(1, 64),
+                "points_per_passive": integer(1, 64),
+                "sag_iterations": integer(0, 100),
+                "relaxation": number(exclusive_minimum=0.0, maximum=1.5),
+                "physics_fit_samples": integer(1, 10**7),
+                "hidden": array(integer(1, 4096), min_items=1, max_items=16),
+                "steps": integer(0, 10**7),
+                "batch_size": integer(1, 10**6),
+                "learning_rate": number(exclusive_minimum=0.0),
+                "weight_decay": number(minimum=0.0),
+                "validation_fraction": number(exclusive_minimum=0.0, exclusive_maximum=1.0),
+                "payload_scale": number(exclusive_minimum=0.0),
+                "seed": integer(0),
+                "residual": {"type": "boolean"},
+            }
+        ),
+        "weights_sha256": SHA256,
+    }
+)
+"""The fields `load_artifact` reads (`softarm_fem.schema`); `ReducedConfig` checks the config's finer rules again."""
 REDUCED_ARTIFACT = ArtifactKind(
     kind="reduced",
     format=ARTIFACT_FORMAT,
@@ -43,6 +68,7 @@ REDUCED_ARTIFACT = ArtifactKind(
     made="calibrated",
     remedy="recalibrate with `softarm calibrate`",
     digest=True,
+    schema=SCHEMA,
 )
 """The header a reduced-model artifact's metadata.json carries (`softarm_fem.provenance.check_artifact`)."""
 WEIGHTS = "weights.pt"
@@ -89,17 +115,12 @@ def read_metadata(path: str | Path, spec: ArmSpec | None = None) -> dict[str, An
     Raises:
         SoftarmInputError: no artifact there, not a reduced-model artifact of this format, edited, or (with `spec`)
             for another arm.
-        DamagedFileError: metadata.json is not valid JSON.
+        DamagedFileError: metadata.json is not valid JSON, or a field is missing, mistyped or out of range.
     """
     meta_path = Path(path) / METADATA
     if not meta_path.is_file():
         raise SoftarmInputError(f"no reduced-model artifact at {path} (expected {METADATA}; `softarm calibrate`)")
-    try:
-        meta = json.loads(meta_path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise DamagedFileError(
-            f"reduced-model artifact {path} is corrupted: {METADATA} is not valid JSON ({exc})"
-        ) from None
+    meta = read_json(meta_path, REDUCED_ARTIFACT.remedy)
     check_artifact(meta, spec, REDUCED_ARTIFACT, meta_path)
     return meta
 

@@ -11,7 +11,6 @@ missing or is no longer the one it was calibrated on.
 
 from __future__ import annotations
 
-import json
 import os
 import time
 from dataclasses import dataclass
@@ -24,21 +23,53 @@ from softarm_fem.provenance import (
     artifact_header,
     check_artifact,
     package_versions,
+    read_json,
     with_digest,
     write_json,
 )
+from softarm_fem.schema import SHA256, array, integer, number, obj
 from softarm_fem.spec import ArmSpec
 
 from ..reduced import ReducedModel
 from ..reduced import read_metadata as read_static_metadata
 from ..time_fe import Effects
-from .config import ReducedTimeConfig
-from .modes import ModalLaw
+from .config import FORMS, SWING_AXES, ReducedTimeConfig
+from .modes import N_DAMPING, N_FEATURES, ModalLaw
 
 if TYPE_CHECKING:
     from .model import ReducedTimeModel
 
 ARTIFACT_FORMAT = 1
+
+
+def _matrix(rows: int, cols: int) -> dict[str, Any]:
+    return array(array(number(), cols), rows)
+
+
+SCHEMA = obj(
+    {
+        "static_artifact": {"type": "string", "minLength": 1, "maxLength": 4096},
+        "static_metadata_sha256": SHA256,
+        "form": {"enum": list(FORMS)},
+        "swing_axes": {"enum": list(SWING_AXES)},
+        "substeps": integer(1, 1000) | {"type": ["integer", "null"]},  # null: the FE plant's
+        "control_period_s": number(exclusive_minimum=0.0, maximum=10.0) | {"type": ["number", "null"]},
+        "law": obj(
+            {
+                "pressure_scale_pa": number(exclusive_minimum=0.0),
+                "modes": integer(1, 2),
+                "eig_log_hz": _matrix(2, N_FEATURES),
+                "log_scale": array(number(), 2),
+                "damping_log_s": _matrix(2, N_DAMPING),
+                "shape": array(number(), 2),
+                "log_ratio2": array(number(), 2),
+                "damping2_log_s": _matrix(2, N_DAMPING),
+            }
+        ),
+    },
+    optional=("swing_axes",),  # artifacts before the option had the bending axes
+)
+"""The fields `load_artifact` reads (`softarm_fem.schema`): a law with NaN or of another shape is refused at load."""
 REDUCED_TIME_ARTIFACT = ArtifactKind(
     kind="reduced_time",
     format=ARTIFACT_FORMAT,
@@ -46,6 +77,7 @@ REDUCED_TIME_ARTIFACT = ArtifactKind(
     made="calibrated",
     remedy="recalibrate with `softarm calibrate --in-time`",
     digest=True,
+    schema=SCHEMA,
 )
 """The header a dynamic reduced-model artifact's metadata.json carries (`softarm_fem.provenance.check_artifact`)."""
 METADATA = "metadata.json"
@@ -105,10 +137,7 @@ def read_metadata(path: str | Path, spec: ArmSpec | None = None) -> dict[str, An
     meta_path = Path(path) / METADATA
     if not meta_path.is_file():
         raise SoftarmInputError(f"no dynamic reduced-model artifact at {path} (expected {METADATA})")
-    try:
-        meta = json.loads(meta_path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise DamagedFileError(f"{meta_path} is not valid JSON ({exc})") from None
+    meta = read_json(meta_path, REDUCED_TIME_ARTIFACT.remedy)
     check_artifact(meta, spec, REDUCED_TIME_ARTIFACT, meta_path)
     return meta
 

@@ -284,10 +284,12 @@ def _rewritten(policy_dir: Path, tmp_path: Path, name: str, change) -> Path:
 @pytest.mark.parametrize(
     ("name", "change", "expected"),
     [
-        ("null-hash", lambda m: m["sha256"].update({m["checkpoint"]: None}), "records no valid SHA-256 of model_"),
-        ("no-hashes", lambda m: m.update(sha256=None), "records no SHA-256 table"),
-        ("outside", lambda m: m.update(checkpoint="../../x.pt"), "checkpoint '../../x.pt' is not a checkpoint file"),
-        ("absolute", lambda m: m.update(checkpoint="/etc/passwd"), "checkpoint '/etc/passwd' is not a checkpoint"),
+        ("null-hash", lambda m: m["sha256"].update({m["checkpoint"]: None}), "field $.sha256['model_"),
+        ("no-onnx-hash", lambda m: m["sha256"].pop("policy.onnx"), "field $.sha256.policy.onnx is missing"),
+        ("no-hashes", lambda m: m.update(sha256=None), "field $.sha256 is wrong (expected object; it holds None)"),
+        ("outside", lambda m: m.update(checkpoint="../../x.pt"), "field $.checkpoint is wrong (expected to match"),
+        ("absolute", lambda m: m.update(checkpoint="/etc/passwd"), "it holds '/etc/passwd'"),
+        ("steps", lambda m: m.update(env_steps=-1), "field $.env_steps is wrong (expected >= 0; it holds -1)"),
     ],
 )
 def test_a_policy_record_written_wrong_is_refused_naming_the_field(

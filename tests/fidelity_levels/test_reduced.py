@@ -227,7 +227,13 @@ def test_nan_weights_with_a_matching_hash_are_refused_at_load(artifact, tmp_path
         ReducedModel.load(path, SPEC)
     meta["weights_sha256"] = None
     (path / "metadata.json").write_text(json.dumps(with_digest(meta)))
-    with pytest.raises(ValueError, match="records no valid SHA-256 of weights.pt"):
+    with pytest.raises(ValueError, match=r"field \$.weights_sha256 is wrong \(expected string; it holds None\)"):
+        ReducedModel.load(path, SPEC)
+    # a layer width no artifact was trained with is refused before anything is allocated
+    meta["weights_sha256"] = sha256_file(weights)
+    meta["config"] = {**meta["config"], "hidden": [64, 10**9, 64]}
+    (path / "metadata.json").write_text(json.dumps(with_digest(meta)))
+    with pytest.raises(ValueError, match=r"field \$.config.hidden\[1\] is wrong \(expected <= 4096"):
         ReducedModel.load(path, SPEC)
 
 
@@ -249,7 +255,7 @@ def test_an_edited_metadata_file_is_refused(artifact, tmp_path):
     with pytest.raises(SoftarmInputError, match="'metadata_sha256' is None"):
         ReducedModel.load(path, SPEC)
     meta_path.write_text('{"kind": "reduced", "spec_hash": ')
-    with pytest.raises(ValueError, match="corrupted: metadata.json is not valid JSON"):
+    with pytest.raises(ValueError, match="metadata.json is not valid JSON"):
         ReducedModel.load(path, SPEC)
     with pytest.raises(SoftarmInputError, match="no reduced-model artifact"):
         ReducedModel.load(tmp_path / "nowhere", SPEC)

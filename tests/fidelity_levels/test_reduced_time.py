@@ -30,7 +30,7 @@ from fidelity_levels.sweep import SerialExecutor
 from fidelity_levels.time_fe import Effects
 from softarm_fem.actuation import Actuation
 from softarm_fem.creep import Creep
-from softarm_fem.errors import SoftarmInputError
+from softarm_fem.errors import DamagedFileError, SoftarmInputError
 from softarm_fem.provenance import with_digest
 from softarm_fem.sensing import TipSensor
 from softarm_fem.spec import default_arm
@@ -282,6 +282,18 @@ def test_artifact_round_trip_and_refusals(tmp_path):
     meta["law"]["log_scale"] = [0.1, 0.1]
     meta_path.write_text(json.dumps(meta))
     with pytest.raises(SoftarmInputError, match="digest"):
+        ReducedTimeModel.load(tmp_path / "dyn", SPEC)
+    # a law written wrong (its digest matches): NaN, another shape, an unknown form; each names its field
+    for field, value, expected in (
+        ("damping_log_s", [[float("nan")] * 3] * 2, r"\$.law.damping_log_s\[\d\]\[\d\] is wrong \(expected a finite"),
+        ("shape", [0.8], r"\$.law.shape is wrong \(expected at least this many items: 2"),
+        ("modes", 3, r"\$.law.modes is wrong \(expected <= 2"),
+    ):
+        meta_path.write_text(json.dumps(with_digest({**meta, "law": {**meta["law"], field: value}})))
+        with pytest.raises(DamagedFileError, match=expected):
+            ReducedTimeModel.load(tmp_path / "dyn", SPEC)
+    meta_path.write_text(json.dumps(with_digest({**meta, "form": "modal"})))
+    with pytest.raises(DamagedFileError, match=r"\$.form is wrong \(expected one of 'pressure', 'tip'"):
         ReducedTimeModel.load(tmp_path / "dyn", SPEC)
 
 

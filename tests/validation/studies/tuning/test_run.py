@@ -87,6 +87,20 @@ def test_the_tuning_file_round_trips_and_refuses_another_arm_or_an_edit(tuned, t
     path.write_text(json.dumps(data))
     with pytest.raises(SoftarmInputError, match="does not match its recorded digest"):
         Tuning.load(path, SPEC)
+    # written wrong (the digest matches): a negative lead, a missing rate field, no rates; each names its field
+    from softarm_fem.errors import DamagedFileError
+    from softarm_fem.provenance import with_digest
+
+    first = json.loads(tuning.save(tmp_path / "fresh.json", SPEC).read_text())["rates"][0]
+    lacking = {k: v for k, v in first.items() if k != "mpc_horizon"}
+    for rates, expected in (
+        ([{**first, "lead": -0.1}], r"\$.rates\[0\].lead is wrong \(expected >= 0.0; it holds -0.1\)"),
+        ([lacking], r"\$.rates\[0\].mpc_horizon is missing"),
+        ([], r"\$.rates is wrong \(expected at least this many items: 1"),
+    ):
+        path.write_text(json.dumps(with_digest({**data, "rates": rates})))
+        with pytest.raises(DamagedFileError, match=expected):
+            Tuning.load(path, SPEC)
     with pytest.raises(SoftarmInputError, match="no tuning at 7 Hz"):
         tuning.at(7.0)
 
