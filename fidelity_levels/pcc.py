@@ -94,29 +94,3 @@ class PCCModel:
         )
         dt = targets.dtype
         return IKResult(res.pressures.to(dt), res.tip.to(dt), res.residual.to(dt), res.success)
-
-
-MIN_ACTUATION = 1e-3
-"""[m] The least tip displacement a single chamber at its full range must give on the PCC model: below it the arm
-cannot be actuated (its workspace is a point: chambers too weak for its stiffness, or ranges too narrow)."""
-
-
-def check_actuation(spec: ArmSpec) -> None:
-    """Refuse an arm that its chambers cannot move: on the PCC model (no gravity), each chamber alone from its
-    lower to its upper bound, the others at their lower bounds, must move the tip by at least `MIN_ACTUATION`.
-
-    Raises:
-        SoftarmInputError: naming the chamber and what it achieves.
-    """
-    lower, upper = spec.pressure_bounds
-    pressures = np.tile(lower, (len(lower) + 1, 1))
-    pressures[1:] += np.diag(upper - lower)
-    tips = PCCModel(spec).tip_position(pressures, np.zeros(len(pressures)))
-    moved = np.linalg.norm(tips[1:] - tips[0], axis=1)
-    if not (np.isfinite(moved).all() and moved.max() >= MIN_ACTUATION):
-        k = int(np.nanargmax(np.nan_to_num(moved, nan=-1.0)))
-        raise SoftarmInputError(
-            f"arm '{spec.name}' cannot be actuated: its strongest chamber ({k + 1}) over its whole range moves the PCC "
-            f"tip by {moved[k] * 1e3:.3g} mm (at least {MIN_ACTUATION * 1e3:g} mm); the chambers are too weak for the "
-            "arm's stiffness (shear modulus, radii) or their pressure ranges too narrow"
-        )

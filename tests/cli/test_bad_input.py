@@ -101,6 +101,7 @@ def test_bad_flags(argv, expected, capsys):
         ("name = ", "is not valid TOML"),
         ("pressure_min = 100e3\npressure_max = 100e3", "pressure_min[0] = pressure_max[0] = 100 kPa: chamber 1's"),
         ("[material]\nshear_modulus = 100e6", "cannot be actuated: its strongest chamber"),
+        ("pressure_max = 2000e3", "mm behind its mounting plane, through the mount it is fixed to"),
     ],
 )
 def test_bad_arm_descriptions_name_the_file_the_field_the_value_and_its_unit(toml, expected, tmp_path, capsys):

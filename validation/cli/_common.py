@@ -83,14 +83,15 @@ def add_json_option(parser: argparse.ArgumentParser) -> None:
 
 
 def arm_from_args(args: argparse.Namespace) -> ArmSpec:
-    """The arm named by `--arm` (refused if its chambers cannot move it: `check_actuation`), or the default arm."""
+    """The arm named by `--arm` (refused if it cannot work: `fidelity_levels.arm_checks.check_arm`), or the default
+    arm."""
     if not getattr(args, "arm", None):
         return default_arm()
-    from fidelity_levels.pcc import check_actuation
+    from fidelity_levels.arm_checks import check_arm
 
     spec = load_arm(args.arm)
     try:
-        check_actuation(spec)  # an arm its chambers cannot move is refused before any work
+        check_arm(spec)  # chambers that cannot move it, or a range that curls it through its mount: before any work
     except SoftarmInputError as exc:
         raise SoftarmInputError(f"{args.arm}: {exc}") from None
     return spec
