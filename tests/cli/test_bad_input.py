@@ -14,18 +14,25 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from unittest import mock
 
 import pytest
 
+from softarm_fem.beam import BeamChain
 from validation.cli import main
 
 SOFTARM = str(Path(sys.executable).with_name("softarm"))
 
 
+def _no_fe_model(*args: object, **kwargs: object) -> None:
+    raise AssertionError("an FE model was built before the mistake was refused")
+
+
 def one_line_error(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
-    """Run `softarm argv`; assert exit status 2 and exactly one line on stderr; return that line."""
+    """Run `softarm argv`; assert exit status 2 and exactly one line on stderr, said before any FE model was built
+    (every FE solve, static, in time or modal, starts from a `BeamChain`); return that line."""
     capsys.readouterr()
-    with pytest.raises(SystemExit) as info:
+    with pytest.raises(SystemExit) as info, mock.patch.object(BeamChain, "__init__", _no_fe_model):
         sys.exit(main(argv))
     err = capsys.readouterr().err
     lines = [line for line in err.splitlines() if line.strip()]

@@ -238,11 +238,15 @@ class Evaluator:
     def fit(self, x: np.ndarray, active: Sequence[int], loss: str, max_nfev: int) -> tuple[np.ndarray, str, bool]:
         """Least squares over the `active` parameters from x (the others held); returns (x*, message, converged).
 
-        With the "linear" loss the fit also stops, converged, at the first accepted point (the start included) whose
-        Gauss-Newton step is below `STEP_SE` standard errors in every parameter (`gauss_newton_step`, from the
-        Jacobian least_squares asked for there: no extra FE work); scipy's relative tolerances stop it otherwise.
-        A robust loss reweights the residuals, so the plain Gauss-Newton step says nothing of its optimum: there
-        only scipy's tolerances apply.
+        The method is scipy's "dogbox" (rectangular trust regions): on the 300-sample identification of
+        docs/measurements.md "trf" took steps of about a third of the Gauss-Newton step (its Coleman-Li scaling damps
+        a step towards a bound, and every parameter here has plausibility bounds) and 11 Jacobians where dogbox took
+        5, to the same optimum. With the "linear" loss the fit also stops, converged, at the first accepted point (the
+        start included) whose Gauss-Newton step is below `STEP_SE` standard errors in every parameter
+        (`gauss_newton_step`, with the declared noise as the standard errors' ceiling, from the Jacobian least_squares
+        asked for there: no extra FE work); scipy's relative tolerances stop it otherwise. A robust loss reweights
+        the residuals, so the plain Gauss-Newton step says nothing of its optimum: there only scipy's tolerances
+        apply.
         """
         from scipy.optimize import least_squares
 
@@ -253,7 +257,8 @@ class Evaluator:
 
         def small_step(z: np.ndarray) -> bool:
             xz = self._full(z, self._base, self._active)
-            stopped[:] = [gauss_newton_step(self.jacobian(xz, self._active), self.residual(xz))]
+            stopped[:] = [gauss_newton_step(self.jacobian(xz, self._active), self.residual(xz), self.noise**2)]
+            self.log(f"  Gauss-Newton step: {stopped[0]:.3g} standard errors at most (converged below {STEP_SE:g})")
             return stopped[0] < STEP_SE
 
         def callback(intermediate_result: Any) -> None:
@@ -268,7 +273,7 @@ class Evaluator:
             z0,
             jac=self._jac,
             bounds=(lo, hi),
-            method="trf",
+            method="dogbox",
             loss=loss,
             f_scale=ROBUST_SCALE,
             x_scale=1.0,

@@ -1,9 +1,9 @@
 """`identify`: the FE ground truth's physical parameters fitted to measured tips by nonlinear least squares.
 
 The residual is r(x) = (tips_measured - tips_FE(x)) / noise over the fit split, stacked (3 N numbers), in the
-dimensionless variables x of `parameters.Parameter` (0 at the start arm). `scipy.optimize.least_squares` (trust
-region reflective, with the parameters' bounds) minimises it with our own Jacobian: forward differences in x with
-step `Parameter.fd_step` (`FD_STEP` for the statics), whose FE evaluations (one task per parameter vector: a fresh
+dimensionless variables x of `parameters.Parameter` (0 at the start arm). `scipy.optimize.least_squares` (dogbox:
+rectangular trust regions within the parameters' bounds) minimises it with our own Jacobian: forward differences in x
+with step `Parameter.fd_step` (`FD_STEP` for the statics), whose FE evaluations (one task per parameter vector: a fresh
 FE model solving every fit sample, warm-started along `fidelity_levels.fem.warm_start_order`, so that a task's tips
 depend on its spec alone) run in parallel on `fidelity_levels.sweep.make_executor`. The trial point least_squares
 evaluated last is kept, so a Jacobian at an accepted point costs n tasks, not n + 1. A fit stops at the first point

@@ -49,8 +49,10 @@ NULL_MEMBER = 0.2
 
 STEP_SE = 0.05
 """[standard errors] a least-squares fit is converged when its Gauss-Newton step moves every parameter by less than
-this fraction of the parameter's standard error (`gauss_newton_step`): going on could move the estimates by a
-twentieth of their uncertainty at most, which no verdict or reported digit depends on."""
+this fraction of the parameter's standard error (`gauss_newton_step`). Measured on the 300-sample identification of
+docs/measurements.md: the step falls by ~1/3 per Jacobian to a floor of 0.03-0.05 (the finite-difference Jacobian
+and the FE solves' tolerance), and the stop at 0.033 lay 0.087 standard errors from the fully converged fit; a lower
+threshold would wait on that floor for nothing."""
 
 
 @dataclass(frozen=True)
@@ -121,17 +123,24 @@ def statistics(
     return Statistics(tuple(names), singular, vectors, std, norms, corr, s2, dof)
 
 
-def gauss_newton_step(jac: np.ndarray, residual: np.ndarray) -> float:
+def gauss_newton_step(jac: np.ndarray, residual: np.ndarray, noise_variance: float | None = None) -> float:
     """The largest |dx_i| / std_x_i of the Gauss-Newton step dx = -J^+ r from the current point, in units of each
-    parameter's standard error (`statistics`, noise estimated from r): how far the linearised least squares would
-    still move the least determined estimate, relative to what the data can tell; 0 for a zero column.
+    parameter's standard error (`statistics`): how far the linearised least squares would still move the least
+    determined estimate, relative to what the data can tell; 0 for a zero column.
+
+    The standard errors take the smaller of the noise estimated from r and `noise_variance`: far from the optimum
+    the residual holds the misfit too, and standard errors inflated by it would call a fit converged at its start.
 
     Args:
         jac: dr/dx at the current point, (m, n) [m per unit of x].
         residual: r at the current point, (m,) [m].
+        noise_variance: the declared measurement noise's variance per coordinate [m^2], or None (the estimate only).
     """
     jac = np.asarray(jac, dtype=float)
-    st = statistics(jac, residual, [str(i) for i in range(jac.shape[1])])
+    names = [str(i) for i in range(jac.shape[1])]
+    estimated = statistics(jac, residual, names).s2
+    s2 = estimated if noise_variance is None else min(estimated, float(noise_variance))
+    st = statistics(jac, residual, names, s2)
     live = st.column_norms > 0.0
     scaled = jac[:, live] / st.column_norms[live]
     step = np.zeros(jac.shape[1])

@@ -135,6 +135,12 @@ def test_the_gauss_newton_step_is_measured_in_standard_errors():
         r_moved = y - a @ moved
         inflation = math.sqrt(1.0 + k**2 * st.std_x[i] ** 2 * np.dot(a[:, i], a[:, i]) / np.dot(r, r))
         assert gauss_newton_step(a, r_moved) == pytest.approx(k / inflation, rel=1e-8)
+        # with the declared noise the misfit does not inflate the standard errors: the step is k of them exactly
+        assert gauss_newton_step(a, r_moved, st.s2) == pytest.approx(k, rel=1e-8)
+    # far from the optimum (here 40 standard errors) the estimate alone would call the start converged
+    far = theta.copy()
+    far[0] += 40.0 * st.std_x[0]
+    assert gauss_newton_step(a, y - a @ far, st.s2) == pytest.approx(40.0, rel=1e-8)
     # a column the residual does not depend on neither moves nor blocks the verdict
     assert gauss_newton_step(np.column_stack([a, np.zeros(60)]), r) < 1e-9
 
