@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from softarm_fem.errors import DamagedFileError, SoftarmInputError
-from softarm_fem.schema import NAME, SPEC_HASH, check_schema, obj
+from softarm_fem.schema import NAME, SHA256, SPEC_HASH, check_schema, obj
 
 if TYPE_CHECKING:
     from softarm_fem.spec import ArmSpec
@@ -144,7 +144,7 @@ def json_digest(obj: Any) -> str:
     return sha256_bytes(json.dumps(obj, sort_keys=True, separators=(",", ":"), default=json_default).encode())
 
 
-SHA256_HEX = re.compile(r"[0-9a-f]{64}")
+SHA256_HEX = re.compile(SHA256["pattern"])  # the schemas' pattern: one definition of a recorded hash
 """A SHA-256 as the artifacts record it: 64 lowercase hex digits."""
 
 

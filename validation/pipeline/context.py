@@ -39,12 +39,15 @@ class PipelineConfig:
     fe_eval_targets_per_payload: int = 4  # [-] held-out FE targets per payload per checkpoint (16 episodes)
     points: int = TRAJECTORY_POINTS  # [-] points per trajectory (paper: 50)
     device: str = "cpu"  # torch device for training
+    num_envs: int | None = None  # [-] parallel environments of every training (None: the training config's 512)
+    train_eval_targets: int | None = None  # [-] held-out targets per payload of each training's own evaluations
     # the evaluation in time (validation.studies.evaluation.in_time.run; None: `softarm evaluate --time`'s defaults)
     time_points: int | None = None  # [-] fixed targets per trajectory, each for `time_budget` seconds
     time_budget: float | None = None  # [s]
     time_payloads: tuple[float, ...] | None = None  # [kg] None: 0/100/200/300 g
     time_laps: tuple[tuple[str, float], ...] | None = None  # [s] lap time per trajectory; None: circle 10, Viviani 20
-    time_rates: tuple[float, ...] | None = None  # [Hz] None: the arm's control rate and half of it
+    time_rates: tuple[float, ...] | None = None  # [Hz] None: the arm's control rate (and half of it: `time_half_rate`)
+    time_half_rate: bool = True  # with time_rates None: evaluate and tune at half the arm's control rate too
     time_effects_budget: bool = True  # also the moving targets with each effect off (the error budget)
     # the dynamic reduced model (softarm calibrate --dynamics; None: its defaults)
     time_transients: int | None = None  # [-] training FE transients
@@ -85,6 +88,8 @@ class PipelineConfig:
             time_budget=2.0,
             time_payloads=(0.0, 0.3),
             time_laps=(("circle", 4.0), ("viviani", 4.0)),
+            time_half_rate=False,  # the arm's own rate: the other rate and the effects budget are the full run's
+            time_effects_budget=False,
             time_transients=4,
             time_holdout_per_payload=1,
             time_eigen_poses=16,
@@ -94,6 +99,7 @@ class PipelineConfig:
             time_rrl_steps=30_000,
             time_rl_steps=30_000,
             time_fe_targets_per_payload=1,
+            train_eval_targets=16,
             tune_points=1,
             tune_payloads=(0.0, 0.3),
         )

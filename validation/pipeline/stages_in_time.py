@@ -27,6 +27,7 @@ from validation.studies.evaluation.registry import RL, RRL
 
 if TYPE_CHECKING:
     from fidelity_levels.reduced_time import ReducedTimeFitConfig
+    from softarm_fem import ArmSpec
     from training.config import Prior
     from training.policy import TrainedPolicy
     from validation.studies.calibration.model_score import ModelScoreConfig
@@ -66,9 +67,17 @@ def model_score_config(config: PipelineConfig) -> ModelScoreConfig | None:
     return DEFAULT_SCORE
 
 
-def time_evaluation_config(config: PipelineConfig) -> TimeEvaluationConfig:
-    """The `TimeEvaluationConfig` of the pipeline's sizes `config` (`softarm evaluate --time`'s defaults where a
-    size is None)."""
+def time_rates(config: PipelineConfig, spec: ArmSpec) -> tuple[float, ...] | None:
+    """The control rates [Hz] of the evaluation and the tuning in time: `config.time_rates`; else None (the arm's
+    rate and half of it, their defaults), or with `time_half_rate` off the arm's rate alone."""
+    if config.time_rates is not None:
+        return tuple(config.time_rates)
+    return None if config.time_half_rate else (1.0 / spec.control.period,)
+
+
+def time_evaluation_config(config: PipelineConfig, spec: ArmSpec) -> TimeEvaluationConfig:
+    """The `TimeEvaluationConfig` of the pipeline's sizes `config` for the arm `spec` (`softarm evaluate --time`'s
+    defaults where a size is None)."""
     from validation.studies.evaluation.in_time.run import LAP_TIMES, TimeEvaluationConfig
 
     c = config
@@ -79,7 +88,7 @@ def time_evaluation_config(config: PipelineConfig) -> TimeEvaluationConfig:
         budget=base.budget if c.time_budget is None else c.time_budget,
         payloads=base.payloads if c.time_payloads is None else tuple(c.time_payloads),
         lap_times=LAP_TIMES if c.time_laps is None else tuple(c.time_laps),
-        control_hz=None if c.time_rates is None else tuple(c.time_rates),
+        control_hz=time_rates(c, spec),
         effects_budget=c.time_effects_budget,
     )
 
@@ -117,7 +126,7 @@ def tune_stage(ctx: PipelineContext, reduced_time_artifact: str) -> str:
         base,
         points=base.points if c.tune_points is None else c.tune_points,
         payloads=base.payloads if c.tune_payloads is None else tuple(c.tune_payloads),
-        control_hz=None if c.time_rates is None else tuple(c.time_rates),
+        control_hz=time_rates(c, ctx.spec),
     )
     path = ctx.out / CALIBRATE_SUBDIR / TUNING_FILE
     key = stage_hash(ctx.spec, "tune", cfg, file_hash(Path(reduced_time_artifact) / "metadata.json"))
@@ -145,7 +154,7 @@ def evaluate_in_time_stage(
     from validation.studies.evaluation.policies import load_policies
 
     models = models or ControllerModels()
-    base = time_evaluation_config(ctx.config)  # keyed without the models: their files' hashes stand for them
+    base = time_evaluation_config(ctx.config, ctx.spec)  # keyed without the models: their files' hashes stand for them
     cfg = dataclasses.replace(base, models=models)
     key = stage_hash(
         ctx.spec,
@@ -247,7 +256,7 @@ def ladder_variant_stage(
     from validation.studies.evaluation.policies import load_policies
     from validation.studies.training_in_time.ladder import ladder_config, training_level_mae
 
-    cfg = ladder_config(time_evaluation_config(ctx.config), ctx.spec, list(dirs))
+    cfg = ladder_config(time_evaluation_config(ctx.config, ctx.spec), ctx.spec, list(dirs))
     hashes = [file_hash(Path(d) / "policy.json") for d in dirs.values()]
     model_keys = _model_hashes(models) if models is not None else []  # keyed by their files, not their paths
     key = stage_hash(
@@ -367,5 +376,6 @@ __all__ = [
     "ladder_stage",
     "ladder_variant_stage",
     "time_evaluation_config",
+    "time_rates",
     "time_fit_config",
 ]

@@ -197,8 +197,12 @@ def train_config(
         )
     rate = None if tuning is None or not variant.in_time else tuning.at(1.0 / float(spec.control.period))
     env = with_prior(env, prior, rate)  # a model-based prior's lead and gains from the tuning
+    if config.num_envs is not None:
+        env = dataclasses.replace(env, num_envs=config.num_envs)
     steps = variant.budget(config, prior)
     cfg = dataclasses.replace(base, env=env, total_env_steps=steps, seed=seed, eval_ratio=EVAL_RATIO)
+    if config.train_eval_targets is not None:
+        cfg = dataclasses.replace(cfg, eval_targets_per_payload=config.train_eval_targets)
     # checkpoints spread over the run, for the FE learning curve
     interval = max(1, cfg.num_iterations // max(config.fe_checkpoints, 1))
     return dataclasses.replace(cfg, runner=dataclasses.replace(RunnerConfig(), save_interval=interval))

@@ -223,7 +223,7 @@ def test_the_configs_in_time_come_from_the_pipeline_sizes_alone():
         time_rates=(5.0,), time_effects_budget=False, time_transients=7, time_holdout_per_payload=2, time_eigen_poses=9,
         time_fit_iterations=4,
     )  # fmt: skip
-    ev = time_evaluation_config(sized)
+    ev = time_evaluation_config(sized, default_arm())
     assert (ev.points, ev.budget, ev.payloads, ev.lap_times, ev.control_hz, ev.effects_budget) == (
         3, 1.5, (0.1,), (("circle", 2.0), ("viviani", 3.0)), (5.0,), False
     )  # fmt: skip
@@ -233,7 +233,10 @@ def test_the_configs_in_time_come_from_the_pipeline_sizes_alone():
     from fidelity_levels.reduced_time import ReducedTimeFitConfig
     from validation.studies.evaluation.in_time.run import TimeEvaluationConfig
 
-    assert time_evaluation_config(PipelineConfig()) == TimeEvaluationConfig()
+    assert time_evaluation_config(PipelineConfig(), default_arm()) == TimeEvaluationConfig()
+    # the quick run: the arm's own control rate only (0.1 s period: 10 Hz), and no effects budget
+    quick = time_evaluation_config(PipelineConfig.quick_config(), default_arm())
+    assert (quick.control_hz, quick.effects_budget) == ((10.0,), False)
     assert time_fit_config(PipelineConfig()) == ReducedTimeFitConfig()
     # the model score: `softarm calibrate --in-time`'s by default, a small one in the quick run, or none
     from validation.studies.calibration.model_score import DEFAULT_SCORE
