@@ -37,7 +37,7 @@ case "$cmd" in
     "$VENV/bin/ruff" check .                        # lint (configured in pyproject.toml)
     "$VENV/bin/ruff" format --check .               # formatting
     "$VENV/bin/mypy"                                # the type checker (configured in pyproject.toml)
-    "$VENV/bin/python" -m pytest                    # fast tests
+    "$VENV/bin/python" -m pytest -n auto            # fast tests, a worker per core (pytest-xdist)
     exec "$VENV/bin/python" -m pytest -m slow       # end-to-end runs: full verification, calibration, pipeline
     ;;
   help|-h|--help)
