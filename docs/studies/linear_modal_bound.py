@@ -16,7 +16,9 @@ the arm's control rate), every one driven open loop from rest on the FE in time:
    reduced model at the effective pressures (the torch ports of the valve and creep models, on a 1 ms grid).
 2. **The phase budget.** The FE's own free swing after the input settles (`scoring.swing_fit` from 1 s on: amplitude
    A, frequency, damping) and the tip error that a relative frequency error delta alone would add to it over the
-   transient, 2 A exp(-sigma t) |sin(delta w_d t / 2)|, as an MAE over the transient's duration.
+   transient, 2 A exp(-sigma t) |sin(delta w_d t / 2)|, as an MAE over the transient's duration; and the same fit
+   against the FE's eigen-analysis at the end pose, by the first pair's split there (one damped sine is the free
+   swing only where the pair is not split: a split pair beats, which one sine reads as extra or missing damping).
 
     softarm calibrate --out DIR                                    # the static reduced model (DIR/reduced)
     python docs/studies/linear_modal_bound.py --reduced DIR/reduced --out docs/linear_modal_bound.json \
@@ -51,7 +53,9 @@ FORMS = (  # name, modes used (lowest first), with the rate term's residues, wit
 )
 DELTAS_PCT = (0.05, 0.1, 0.25, 0.5, 1.0, 1.5)  # [%] relative frequency errors of the phase budget
 FINE = 100  # sub-intervals per control period of the effective-pressure grid
-SWING_CLASSES_MM = ((0.0, 30.0), (30.0, 60.0), (60.0, math.inf))  # [mm] free-swing amplitudes, as tabulated
+# [%] the first pair's split at the end pose (higher / lower frequency - 1), as tabulated: one damped sine is the
+# free swing only where the pair is not split; a split pair beats, which a single sine reads as damping
+SPLIT_CLASSES_PCT = ((0.0, 1.0), (1.0, 5.0), (5.0, math.inf))
 SWING_FROM_S = 1.0  # [s] the free swing's fit starts here (the input has settled)
 
 
@@ -273,17 +277,19 @@ def page(doc: dict[str, Any]) -> str:
     ]
     lines += [
         "",
-        "| the FE's free swing from 1 s on, amplitude | transients | frequency vs its eigen-analysis, mean abs | "
-        "damping ratio vs it, mean abs |",
-        "|---|---|---|---|",
+        "| first pair's split at the end pose | transients | free-swing amplitude [mm] | one damped sine from 1 s on "
+        "against the FE's eigen-analysis: frequency, mean abs | damping ratio, mean abs |",
+        "|---|---|---|---|---|",
     ]
-    for lo, hi in SWING_CLASSES_MM:
-        rows = [r for r in doc["free_swing"] if lo <= r["amplitude_mm"] < hi]
+    splits = [100.0 * (m["undamped_hz"][1] / m["undamped_hz"][0] - 1.0) for m in doc["fe_modes"]]
+    for lo, hi in SPLIT_CLASSES_PCT:
+        rows = [r for r, x in zip(doc["free_swing"], splits, strict=True) if lo <= x < hi]
         if rows:
             f = np.mean([abs(r["frequency_vs_eigen_pct"]) for r in rows])
             z = np.mean([abs(r["damping_vs_eigen_pct"]) for r in rows])
-            label = f"{lo:g}-{hi:g} mm" if math.isfinite(hi) else f">= {lo:g} mm"
-            lines.append(f"| {label} | {len(rows)} | {f:.2f} % | {z:.0f} % |")
+            amp = [r["amplitude_mm"] for r in rows]
+            label = f"{lo:g}-{hi:g} %" if math.isfinite(hi) else f">= {lo:g} %"
+            lines.append(f"| {label} | {len(rows)} | {min(amp):.0f}-{max(amp):.0f} | {f:.2f} % | {z:.0f} % |")
     return "\n".join(lines)
 
 
