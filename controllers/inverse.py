@@ -44,6 +44,11 @@ class LevelInverse:
         continuation: a warm-started solve first tries `continue_from` (a few Gauss-Newton steps, ~10x cheaper on
             a trajectory's next target) and runs the full bounded solve only where it stalls (the controllers in time
             use it; off by default for a one-off solve).
+
+    The last `jacobian` call is remembered: asked again at the same pressures and payload (the point a Gauss-Newton
+    solve stopped at, whose linearisation the controller then wants), it returns copies of the same arrays instead
+    of a second autograd pass through the model — the level is taken as fixed (a model whose weights change must get
+    a new `LevelInverse`).
     """
 
     def __init__(self, level: TorchLevel, settings: IKSettings | None = None, continuation: bool = False) -> None:
@@ -55,6 +60,7 @@ class LevelInverse:
         self._lower = torch.as_tensor(lower, dtype=torch.float64)
         self._upper = torch.as_tensor(upper, dtype=torch.float64)
         self._float32 = any(p.dtype == torch.float32 for p in getattr(level, "parameters", lambda: iter(()))())
+        self._last_jacobian: tuple[np.ndarray, float, np.ndarray, np.ndarray] | None = None  # (p, payload, tip, jac)
 
     def _tip(self, p: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
         return self.level.tip_position_torch(
@@ -110,13 +116,19 @@ class LevelInverse:
         return p, residual
 
     def jacobian(self, pressures: np.ndarray, payload: float) -> tuple[np.ndarray, np.ndarray]:
-        p = torch.as_tensor(np.atleast_2d(np.asarray(pressures, dtype=float)))
+        pa = np.array(np.atleast_2d(np.asarray(pressures, dtype=float)))
+        last = self._last_jacobian
+        if last is not None and last[1] == float(payload) and last[0].shape == pa.shape and np.array_equal(last[0], pa):
+            return last[2].copy(), last[3].copy()
+        p = torch.as_tensor(pa)
         m = torch.full((p.shape[0],), float(payload), dtype=torch.float64)
         if self._float32:
             tip, jac = level_tip_jacobian(self.level, p.float(), m.float())
         else:
             tip, jac = level_tip_jacobian(self.level, p, m)
-        return tip.detach().double().numpy(), jac.detach().double().numpy()
+        out = tip.detach().double().numpy(), jac.detach().double().numpy()
+        self._last_jacobian = (pa, float(payload), out[0].copy(), out[1].copy())
+        return out
 
 
 def dls_inverse(jacobian: np.ndarray, damping: float) -> np.ndarray:

@@ -126,3 +126,51 @@ def test_the_gauss_newton_continuation_keeps_the_bounds():
     near, _ = PCC.jacobian(P_TRUE, 0.0)
     p, residual = PCC.continue_from(near, 0.0, P_TRUE + 1e3)
     assert float(residual[0]) < IKSettings().tolerance
+
+
+class _CountingLevel:
+    """PCC's tip with a count of the model evaluations (its Jacobian by autograd: no analytic one here)."""
+
+    def __init__(self) -> None:
+        self.pcc = PCCModel(SPEC)
+        self.spec, self.name, self.calls = SPEC, "pcc", 0
+
+    def tip_position_torch(self, p, m):
+        self.calls += 1
+        return self.pcc.tip_position_torch(p, m)
+
+
+def test_the_jacobian_at_the_point_just_linearised_is_not_computed_twice():
+    level = _CountingLevel()
+    inverse = LevelInverse(level)
+    tip, jac = inverse.jacobian(P_TRUE, 0.1)
+    first = level.calls
+    assert first > 0
+    again_tip, again_jac = inverse.jacobian(P_TRUE.copy(), 0.1)
+    assert level.calls == first  # the same pressures and payload: the remembered arrays
+    np.testing.assert_array_equal(again_tip, tip)
+    np.testing.assert_array_equal(again_jac, jac)
+    again_jac[:] = 0.0  # a copy: what the caller does with it does not reach the next answer
+    np.testing.assert_array_equal(inverse.jacobian(P_TRUE, 0.1)[1], jac)
+    # another payload, another point: computed again, and equal to a fresh inverse's answer
+    for pressures, payload in ((P_TRUE, 0.2), (P_TRUE + 1.0, 0.1)):
+        calls = level.calls
+        got = inverse.jacobian(pressures, payload)
+        assert level.calls > calls
+        fresh = LevelInverse(_CountingLevel()).jacobian(pressures, payload)
+        np.testing.assert_array_equal(got[0], fresh[0])
+        np.testing.assert_array_equal(got[1], fresh[1])
+
+
+def test_a_continuation_solve_leaves_its_end_point_linearised():
+    # the controllers linearise where the Gauss-Newton solve stopped: that costs no second pass through the model
+    level = _CountingLevel()
+    inverse = LevelInverse(level, continuation=True)
+    near, _ = PCC.jacobian(P_TRUE, 0.0)
+    p = inverse.solve(near, 0.0, initial=P_TRUE + 1e3)
+    calls = level.calls
+    tip, jac = inverse.jacobian(p, 0.0)
+    assert level.calls == calls
+    fresh = LevelInverse(_CountingLevel()).jacobian(p, 0.0)
+    np.testing.assert_array_equal(tip, fresh[0])
+    np.testing.assert_array_equal(jac, fresh[1])
