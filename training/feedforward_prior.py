@@ -92,11 +92,14 @@ class FeedforwardPrior:
         self._last: torch.Tensor | None = None
         self._last_target: torch.Tensor | None = None
         self.short = 0  # rows the continuation left short of the tolerance (a counter; solved again with fallback)
+        # the last Jacobian (pressures, payloads, tip, Jacobian): asked again for the same batch (the continuation's
+        # warm start is where the integral prior linearised last), the same answer without more reverse passes
+        self._last_jacobian: tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor] | None = None
 
     def fresh(self) -> FeedforwardPrior:
         """A copy for another batch of episodes: the same model and start table, no episode state of its own yet."""
         other = copy.copy(self)
-        other._last, other._last_target, other.short = None, None, 0
+        other._last, other._last_target, other.short, other._last_jacobian = None, None, 0, None
         return other
 
     def _here(self, x: torch.Tensor) -> torch.Tensor:
@@ -106,8 +109,13 @@ class FeedforwardPrior:
         return self.level.tip_position_torch(p, m).double()
 
     def _jacobian(self, p: torch.Tensor, m: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        last = self._last_jacobian
+        if last is not None and last[0].shape == p.shape and torch.equal(last[0], p) and torch.equal(last[1], m):
+            return last[2].clone(), last[3].clone()
         tip, jac = level_tip_jacobian(self.level, p, m)
-        return tip.double(), jac.double()
+        tip, jac = tip.double(), jac.double()
+        self._last_jacobian = (p.detach().clone(), m.detach().clone(), tip.detach().clone(), jac.detach().clone())
+        return tip, jac
 
     def inverse(self, targets: torch.Tensor, payloads: torch.Tensor) -> torch.Tensor:
         """The full bounded inverse of `targets` (B, 3) [m] at `payloads` (B,) [kg] from the start table, as

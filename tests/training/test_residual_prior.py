@@ -117,6 +117,38 @@ def test_the_batched_integral_prior_decides_as_the_evaluations_ff_integral(model
         assert np.abs(corrections[-1]).max() > 1e3  # [Pa] and the integrator did act on the offset
 
 
+def test_the_remembered_jacobian_changes_no_decision_and_saves_passes(model, spec, monkeypatch):
+    import training.feedforward_prior as module
+
+    calls = {"n": 0}
+    real = module.level_tip_jacobian
+
+    def counting(level, p, m):
+        calls["n"] += 1
+        return real(level, p, m)
+
+    class Recomputing(FeedforwardPrior):
+        def _jacobian(self, p, m):  # every call a fresh autograd pass, as before the memo
+            tip, jac = counting(self.level, p, m)
+            return tip.double(), jac.double()
+
+    monkeypatch.setattr(module, "level_tip_jacobian", counting)
+    payloads = torch.tensor([0.05, 0.3])
+    references = [_reference(model, float(m)) for m in payloads]
+    runs = {}
+    for name, cls in (("remembered", FeedforwardPrior), ("recomputed", Recomputing)):
+        prior = IntegralPrior(cls(model.static, spec, PERIOD, fallback=False), 2.0, 3)
+        calls["n"], out = 0, []
+        for k in range(len(references[0])):
+            preview = torch.stack([torch.as_tensor(preview_window(r, k, prior.preview)) for r in references])
+            y = preview[:, 0] + 1e-3
+            out.append((prior.start(preview, payloads, y) if k == 0 else prior.step(preview, y)).numpy())
+        runs[name] = (np.stack(out), calls["n"])
+    np.testing.assert_array_equal(runs["remembered"][0], runs["recomputed"][0])  # bit for bit
+    # the continuation starts where the integral linearised last: at least one pass of each step is a repeat
+    assert runs["remembered"][1] <= runs["recomputed"][1] - (len(references[0]) - 2)
+
+
 def test_the_prior_built_and_run_in_inference_mode_still_inverts(model, spec):
     # an evaluation under torch.inference_mode builds the prior: its Jacobians are autograd passes all the same
     reach = model.static.tip_position(np.array([[90e3, 30e3, 40e3, 50e3, 20e3, 60e3]]), np.array([0.1]))
