@@ -38,7 +38,7 @@ case "$cmd" in
     "$VENV/bin/ruff" format --check .               # formatting
     "$VENV/bin/mypy"                                # the type checker (configured in pyproject.toml)
     "$VENV/bin/python" -m pytest -n auto            # fast tests, a worker per core (pytest-xdist)
-    exec "$VENV/bin/python" -m pytest -m slow       # end-to-end runs: full verification, calibration, pipeline
+    exec "$VENV/bin/python" -m pytest -m slow -n auto --dist loadfile  # end-to-end runs, a file per worker
     ;;
   help|-h|--help)
     sed -n '2,7p' "$0" | sed 's/^# \{0,1\}//'
