@@ -12,7 +12,7 @@ from typing import Protocol
 import numpy as np
 import torch
 
-from fidelity_levels.ik import IKSettings, level_inverse, level_tip_jacobian, solve_ik
+from fidelity_levels.ik import IKSettings, LastJacobian, level_inverse, solve_ik
 from fidelity_levels.protocol import TorchLevel
 
 CONTINUATION_STEPS = 6  # [-] Gauss-Newton steps of a warm-started solve before it falls back to the full IK
@@ -45,10 +45,10 @@ class LevelInverse:
             a trajectory's next target) and runs the full bounded solve only where it stalls (the controllers in time
             use it; off by default for a one-off solve).
 
-    The last `jacobian` call is remembered: asked again at the same pressures and payload (the point a Gauss-Newton
-    solve stopped at, whose linearisation the controller then wants), it returns copies of the same arrays instead
-    of a second autograd pass through the model — the level is taken as fixed (a model whose weights change must get
-    a new `LevelInverse`).
+    `jacobian` remembers its last answer (`fidelity_levels.ik.LastJacobian`): asked again at the same pressures and
+    payload (the point a Gauss-Newton solve stopped at, whose linearisation the controller then wants), it answers
+    without a second autograd pass — the level is taken as fixed (a model whose weights change must get a new
+    `LevelInverse`).
     """
 
     def __init__(self, level: TorchLevel, settings: IKSettings | None = None, continuation: bool = False) -> None:
@@ -60,7 +60,7 @@ class LevelInverse:
         self._lower = torch.as_tensor(lower, dtype=torch.float64)
         self._upper = torch.as_tensor(upper, dtype=torch.float64)
         self._float32 = any(p.dtype == torch.float32 for p in getattr(level, "parameters", lambda: iter(()))())
-        self._last_jacobian: tuple[np.ndarray, float, np.ndarray, np.ndarray] | None = None  # (p, payload, tip, jac)
+        self._jacobian = LastJacobian(level)
 
     def _tip(self, p: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
         return self.level.tip_position_torch(
@@ -116,19 +116,13 @@ class LevelInverse:
         return p, residual
 
     def jacobian(self, pressures: np.ndarray, payload: float) -> tuple[np.ndarray, np.ndarray]:
-        pa = np.array(np.atleast_2d(np.asarray(pressures, dtype=float)))
-        last = self._last_jacobian
-        if last is not None and last[1] == float(payload) and last[0].shape == pa.shape and np.array_equal(last[0], pa):
-            return last[2].copy(), last[3].copy()
-        p = torch.as_tensor(pa)
+        p = torch.as_tensor(np.atleast_2d(np.asarray(pressures, dtype=float)))
         m = torch.full((p.shape[0],), float(payload), dtype=torch.float64)
         if self._float32:
-            tip, jac = level_tip_jacobian(self.level, p.float(), m.float())
+            tip, jac = self._jacobian(p.float(), m.float())
         else:
-            tip, jac = level_tip_jacobian(self.level, p, m)
-        out = tip.detach().double().numpy(), jac.detach().double().numpy()
-        self._last_jacobian = (pa, float(payload), out[0].copy(), out[1].copy())
-        return out
+            tip, jac = self._jacobian(p, m)
+        return tip.double().numpy(), jac.double().numpy()
 
 
 def dls_inverse(jacobian: np.ndarray, damping: float) -> np.ndarray:

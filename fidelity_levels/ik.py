@@ -129,6 +129,35 @@ def level_tip_jacobian(level: TorchLevel, p: torch.Tensor, payload: torch.Tensor
     return tip_jacobian(level.tip_position_torch, p, payload)
 
 
+class LastJacobian:
+    """`level_tip_jacobian` of one level that remembers its last answer.
+
+    Asked again at the same pressures and payloads (values, shape, dtype and device), it returns clones of the same
+    tip and Jacobian instead of more reverse passes: bit-identical to recomputing, since the level is taken as fixed
+    (a model whose weights change needs a new `LastJacobian`). The model-based controllers and priors in time ask
+    twice for most points: a Gauss-Newton continuation starts where the last one stopped, and the controller then
+    linearises where it stops.
+    """
+
+    def __init__(self, level: TorchLevel) -> None:
+        self.level = level
+        self._last: tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor] | None = None
+
+    def __call__(self, p: torch.Tensor, payload: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(tip (N, 3) [m], d tip / d p (N, 3, 6) [m/Pa]) at `p` (N, 6) [Pa] and `payload` (N,) [kg]."""
+        last = self._last
+        if last is not None and _same(last[0], p) and _same(last[1], payload):
+            return last[2].clone(), last[3].clone()
+        tip, jac = level_tip_jacobian(self.level, p, payload)
+        tip, jac = tip.detach(), jac.detach()
+        self._last = (p.detach().clone(), payload.detach().clone(), tip.clone(), jac.clone())
+        return tip, jac
+
+
+def _same(a: torch.Tensor, b: torch.Tensor) -> bool:
+    return a.shape == b.shape and a.dtype == b.dtype and a.device == b.device and torch.equal(a, b)
+
+
 def _jacobian(tip_fn: TipFunction, p: torch.Tensor, payload: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     with torch.enable_grad():
         p = p.detach().requires_grad_(True)

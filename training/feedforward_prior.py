@@ -31,7 +31,7 @@ from controllers.feedforward import default_lead
 from controllers.integral import DEFAULT_DAMPING, PRESSURE_SCALE
 from controllers.inverse import CONTINUATION_STEPS, STEP_DAMPING, STEP_SCALE
 from controllers.protocol import preview_needed
-from fidelity_levels.ik import IKSettings, StartTable, level_tip_jacobian, solve_ik
+from fidelity_levels.ik import IKSettings, LastJacobian, StartTable, solve_ik
 from fidelity_levels.protocol import TorchLevel
 from softarm_fem import ArmSpec
 from softarm_fem.errors import SoftarmInputError
@@ -92,14 +92,15 @@ class FeedforwardPrior:
         self._last: torch.Tensor | None = None
         self._last_target: torch.Tensor | None = None
         self.short = 0  # rows the continuation left short of the tolerance (a counter; solved again with fallback)
-        # the last Jacobian (pressures, payloads, tip, Jacobian): asked again for the same batch (the continuation's
-        # warm start is where the integral prior linearised last), the same answer without more reverse passes
-        self._last_jacobian: tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor] | None = None
+        # asked again for the same batch (the continuation's warm start is where the integral prior linearised
+        # last), the same answer without more reverse passes
+        self._jacobians = LastJacobian(self.level)
 
     def fresh(self) -> FeedforwardPrior:
         """A copy for another batch of episodes: the same model and start table, no episode state of its own yet."""
         other = copy.copy(self)
-        other._last, other._last_target, other.short, other._last_jacobian = None, None, 0, None
+        other._last, other._last_target, other.short = None, None, 0
+        other._jacobians = LastJacobian(other.level)
         return other
 
     def _here(self, x: torch.Tensor) -> torch.Tensor:
@@ -109,13 +110,8 @@ class FeedforwardPrior:
         return self.level.tip_position_torch(p, m).double()
 
     def _jacobian(self, p: torch.Tensor, m: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        last = self._last_jacobian
-        if last is not None and last[0].shape == p.shape and torch.equal(last[0], p) and torch.equal(last[1], m):
-            return last[2].clone(), last[3].clone()
-        tip, jac = level_tip_jacobian(self.level, p, m)
-        tip, jac = tip.double(), jac.double()
-        self._last_jacobian = (p.detach().clone(), m.detach().clone(), tip.detach().clone(), jac.detach().clone())
-        return tip, jac
+        tip, jac = self._jacobians(p, m)
+        return tip.double(), jac.double()
 
     def inverse(self, targets: torch.Tensor, payloads: torch.Tensor) -> torch.Tensor:
         """The full bounded inverse of `targets` (B, 3) [m] at `payloads` (B,) [kg] from the start table, as

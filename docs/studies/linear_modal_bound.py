@@ -94,10 +94,12 @@ def inputs(pe: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def modal_response(w: np.ndarray, wn: float, zeta: float, h: float) -> tuple[np.ndarray, np.ndarray]:
     """s = xi - w and s' / wn at every FINE-th sample, xi'' + 2 zeta wn xi' + wn^2 xi = wn^2 w (w held over each h,
-    the exact underdamped propagator), from rest at w[0]."""
-    sig, wd = zeta * wn, wn * math.sqrt(1.0 - zeta * zeta)
-    e, c, s = math.exp(-sig * h), math.cos(wd * h), math.sin(wd * h)
-    f11, f12, f21, f22 = e * (c + sig * s / wd), e * s / wd, -e * wn * wn * s / wd, e * (c - sig * s / wd)
+    the dynamic reduced model's exact underdamped propagator), from rest at w[0]."""
+    import torch
+
+    from fidelity_levels.reduced_time.modes import propagator
+
+    f11, f12, f21, f22 = (float(f) for f in propagator(torch.tensor(wn), torch.tensor(zeta), h))
     x, v = w[0], 0.0
     pos, vel = [0.0], [0.0]
     for i in range(1, len(w)):

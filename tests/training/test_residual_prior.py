@@ -118,7 +118,7 @@ def test_the_batched_integral_prior_decides_as_the_evaluations_ff_integral(model
 
 
 def test_the_remembered_jacobian_changes_no_decision_and_saves_passes(model, spec, monkeypatch):
-    import training.feedforward_prior as module
+    import fidelity_levels.ik as module
 
     calls = {"n": 0}
     real = module.level_tip_jacobian
