@@ -45,9 +45,10 @@ class LevelInverse:
             a trajectory's next target) and runs the full bounded solve only where it stalls (the controllers in time
             use it; off by default for a one-off solve).
 
-    `jacobian` remembers its last answer (`fidelity_levels.ik.LastJacobian`): asked again at the same pressures and
-    payload (the point a Gauss-Newton solve stopped at, whose linearisation the controller then wants), it answers
-    without a second autograd pass — the level is taken as fixed (a model whose weights change must get a new
+    `jacobian` is `fidelity_levels.ik.LastJacobian`'s (central differences in one forward pass at a controller's few
+    points) and remembers its last answer: asked again at the same pressures and payload (the point a Gauss-Newton
+    solve stopped at, whose linearisation the controller then wants), it answers without another pass through the
+    model — the level is taken as fixed (a model whose weights change must get a new
     `LevelInverse`).
     """
 

@@ -120,21 +120,65 @@ def tip_jacobian(tip_fn: TipFunction, p: torch.Tensor, payload: torch.Tensor) ->
         return _jacobian(tip_fn, p.clone(), payload.clone())
 
 
-def level_tip_jacobian(level: TorchLevel, p: torch.Tensor, payload: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+JACOBIAN_STEP = 100.0
+"""[Pa] step of `central_tip_jacobian`: 0.05 % of a 200 kPa chamber range. On the calibrated reduced model its
+central differences agree with the autograd Jacobian to ~1e-6 of the largest entry; a smaller step loses to the
+rounding of the float32 residual network (1e-5 at 10 Pa), a larger one to the O(step^2) truncation."""
+
+
+def central_tip_jacobian(
+    tip_fn: TipFunction, p: torch.Tensor, payload: torch.Tensor, step: float = JACOBIAN_STEP
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Tip (N, 3) [m] and d tip / d p (N, 3, 6) [m/Pa] by central differences with `step` [Pa]: the 13 pressure sets
+    of each point (p, p +- step e_j) in one batched forward pass, no autograd graph.
+
+    On the reduced model (a fixed-point sag solve of many small operations, where one pass over 13 rows costs about
+    what one over a single row does) it is ~9x cheaper than the three reverse passes of `tip_jacobian` on one point
+    (a controller's decision), ~3x on 64 and even at ~500; above that `tip_jacobian` is cheaper (13x the rows).
+    The pressures may leave the bounds by `step` (the models are smooth there). The differences are taken in float64
+    whatever the dtype of `p` (in float32 the tip's rounding over 2 x 100 Pa costs 3-4 digits: 5e-4 of the largest
+    entry), so `tip_fn` must accept float64 pressures (the reduced model computes in their dtype); the answer comes
+    back in the dtype of `p`.
+    """
+    n, k = p.shape
+    x = p.detach().double()
+    shifts = torch.eye(k, dtype=x.dtype, device=x.device) * step
+    rows = torch.cat([x[:, None], x[:, None] + shifts, x[:, None] - shifts], 1).reshape(-1, k)
+    with torch.no_grad():
+        tips = tip_fn(rows, payload.detach().double().repeat_interleave(2 * k + 1)).reshape(n, 2 * k + 1, -1)
+    jac = ((tips[:, 1 : k + 1] - tips[:, k + 1 :]) / (2.0 * step)).transpose(1, 2)
+    return tips[:, 0].to(p.dtype), jac.to(p.dtype)
+
+
+def level_tip_jacobian(
+    level: TorchLevel, p: torch.Tensor, payload: torch.Tensor, central: bool = False
+) -> tuple[torch.Tensor, torch.Tensor]:
     """Tip (N, 3) [m] and Jacobian (N, 3, 6) [m/Pa] of a torch level: its own `tip_and_jacobian_torch` where it has
-    one (PCC: analytic), else `tip_jacobian` of its `tip_position_torch` (autograd)."""
+    one (PCC: analytic), else `tip_jacobian` of its `tip_position_torch` (autograd), or `central_tip_jacobian` with
+    `central=True`."""
     own = getattr(level, "tip_and_jacobian_torch", None)
     if own is not None:
         return own(p, payload)
+    if central:
+        return central_tip_jacobian(level.tip_position_torch, p, payload)
     return tip_jacobian(level.tip_position_torch, p, payload)
 
 
+CENTRAL_MAX_POINTS = 256
+"""[-] `LastJacobian` takes central differences up to this many points, three reverse passes above: measured on the
+calibrated reduced model on one core, the batched forward pass is 9x cheaper on one point, 1.4x on 256, and the
+integral prior's step at 512 training environments 6 % dearer (141 vs 133 ms)."""
+
+
 class LastJacobian:
-    """`level_tip_jacobian` of one level that remembers its last answer.
+    """The tip Jacobian that the model-based controllers and priors in time linearise with, remembering its last
+    answer: `level_tip_jacobian`, analytic where the level has it, else by central differences on up to
+    `CENTRAL_MAX_POINTS` points (a controller's decision: one forward pass) and by autograd on more (a training
+    batch). The two agree to ~1e-6 of the largest entry; the commands they lead to, to ~0.02 Pa.
 
     Asked again at the same pressures and payloads (values, shape, dtype and device), it returns clones of the same
-    tip and Jacobian instead of more reverse passes: bit-identical to recomputing, since the level is taken as fixed
-    (a model whose weights change needs a new `LastJacobian`). The model-based controllers and priors in time ask
+    tip and Jacobian instead of another pass: bit-identical to recomputing, since the level is taken as fixed (a
+    model whose weights change needs a new `LastJacobian`). The model-based controllers and priors in time ask
     twice for most points: a Gauss-Newton continuation starts where the last one stopped, and the controller then
     linearises where it stops.
     """
@@ -148,7 +192,7 @@ class LastJacobian:
         last = self._last
         if last is not None and _same(last[0], p) and _same(last[1], payload):
             return last[2].clone(), last[3].clone()
-        tip, jac = level_tip_jacobian(self.level, p, payload)
+        tip, jac = level_tip_jacobian(self.level, p, payload, central=p.shape[0] <= CENTRAL_MAX_POINTS)
         tip, jac = tip.detach(), jac.detach()
         self._last = (p.detach().clone(), payload.detach().clone(), tip.clone(), jac.clone())
         return tip, jac

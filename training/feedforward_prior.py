@@ -73,7 +73,7 @@ class FeedforwardPrior:
     ) -> None:
         self.fallback = fallback
         # a float64 copy: the evaluation's ff_reduced inverts the reduced model in float64 (made outside inference
-        # mode, whoever builds it: its Jacobians are autograd passes)
+        # mode, whoever builds it: above 256 rows its Jacobians are autograd passes)
         with torch.inference_mode(False):
             self.level = copy.deepcopy(level).double() if hasattr(level, "double") else level
         self.period = float(period)
@@ -93,7 +93,7 @@ class FeedforwardPrior:
         self._last_target: torch.Tensor | None = None
         self.short = 0  # rows the continuation left short of the tolerance (a counter; solved again with fallback)
         # asked again for the same batch (the continuation's warm start is where the integral prior linearised
-        # last), the same answer without more reverse passes
+        # last), the same answer without another pass through the model
         self._jacobians = LastJacobian(self.level)
 
     def fresh(self) -> FeedforwardPrior:

@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 import torch
 
-from fidelity_levels.ik import IKSettings, level_inverse, solve_ik
+from fidelity_levels.ik import JACOBIAN_STEP, IKSettings, central_tip_jacobian, level_inverse, solve_ik, tip_jacobian
 from fidelity_levels.pcc import PCCModel
+from fidelity_levels.reduced import ReducedModel
 from softarm_fem import default_arm, kinematics
 from softarm_fem.errors import SoftarmInputError
 
@@ -110,3 +111,26 @@ def test_a_target_absurdly_far_away_gets_the_bounded_closest_tip_not_a_crash():
     # the closest tip leans toward the target: +x for the first, -y for the second
     tips = pcc.tip_position(result.pressures, np.zeros(2))
     assert tips[0, 0] > 0.1 and tips[1, 1] < -0.1
+
+
+def test_central_differences_match_autograd_to_second_order_on_the_reduced_model():
+    # the controllers' Jacobian (one batched forward pass) against the three reverse passes, on the reduced model's
+    # sag solve at bent poses (not the straight arm, where the bending direction has no derivative): the error is
+    # the O(h^2) truncation, so halving the step quarters it, and at the step in use it is far below what a
+    # Gauss-Newton step or a linearisation notices
+    model = ReducedModel(SPEC).double()
+    p = torch.as_tensor(np.random.default_rng(3).uniform(0.0, 120e3, (16, 6)))
+    m = torch.linspace(0.0, 0.3, 16, dtype=torch.float64)
+    tip, jac = tip_jacobian(model.tip_position_torch, p, m)
+    scale = jac.abs().amax((1, 2))
+    errors = {}
+    for step in (JACOBIAN_STEP, JACOBIAN_STEP / 2):
+        tip_c, jac_c = central_tip_jacobian(model.tip_position_torch, p, m, step)
+        assert torch.equal(tip_c, tip)  # the centre row is the tip itself
+        errors[step] = ((jac_c - jac).abs().amax((1, 2)) / scale).max().item()
+    assert errors[JACOBIAN_STEP] < 1e-6
+    assert errors[JACOBIAN_STEP / 2] < errors[JACOBIAN_STEP] / 3  # second order: 4x for a halved step
+    # float32 pressures: differenced in float64 all the same, answered in float32
+    tip32, jac32 = central_tip_jacobian(model.tip_position_torch, p.float(), m.float())
+    assert tip32.dtype == jac32.dtype == torch.float32
+    assert ((jac32.double() - jac).abs().amax((1, 2)) / scale).max().item() < 1e-6

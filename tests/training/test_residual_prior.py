@@ -18,6 +18,7 @@ from controllers.feedforward import Feedforward, default_lead
 from controllers.integral import FeedforwardIntegral, IntegralConfig
 from controllers.inverse import LevelInverse
 from controllers.tuning import RateTuning
+from fidelity_levels.ik import CENTRAL_MAX_POINTS
 from softarm_fem.errors import SoftarmInputError
 from tests.factories import modal_time_model, tiny_time_train_config
 from training.config import EnvConfig
@@ -123,13 +124,13 @@ def test_the_remembered_jacobian_changes_no_decision_and_saves_passes(model, spe
     calls = {"n": 0}
     real = module.level_tip_jacobian
 
-    def counting(level, p, m):
+    def counting(level, p, m, central=False):
         calls["n"] += 1
-        return real(level, p, m)
+        return real(level, p, m, central=central)
 
     class Recomputing(FeedforwardPrior):
-        def _jacobian(self, p, m):  # every call a fresh autograd pass, as before the memo
-            tip, jac = counting(self.level, p, m)
+        def _jacobian(self, p, m):  # every call a fresh pass through the model, as without the memo
+            tip, jac = counting(self.level, p, m, central=p.shape[0] <= CENTRAL_MAX_POINTS)
             return tip.double(), jac.double()
 
     monkeypatch.setattr(module, "level_tip_jacobian", counting)
