@@ -3,8 +3,9 @@
 The MPC (`controllers.mpc.ModelPredictiveController`, horizon 1 s at the arm's control period) tracks the moving
 circle (one 10 s lap, as `softarm evaluate --time` runs it) with the dynamic reduced model itself as the plant: reset
 at rest at the reduced model's IK of the first target with 200 g, stepped with the MPC's commands, the measured
-(noisy, late) tip fed back. The linear arm is identified once at that start and used by both runs: the full bounded
-IK per new target (`LevelInverse`) and the Gauss-Newton continuation (`LevelInverse(..., continuation=True)`).
+(noisy, late) tip fed back. The linear arm is identified once at that start and used by both runs: the Gauss-Newton
+continuation IK per new target (`LevelInverse(..., continuation=True)`, as the evaluation in time runs the MPC) and
+the full bounded IK (`LevelInverse`).
 """
 
 from __future__ import annotations
@@ -132,13 +133,15 @@ def run_loop(
 
 
 def bench_mpc(quick: bool) -> dict[str, float]:
-    """`mpc_decide_ms`: median wall time per MPC decision past the first (which sets OSQP up) [ms], on one torch
-    thread, tracking the moving circle with 200 g at the arm's control period, horizon 1 s, on the dynamic reduced
-    model as the plant (100 decisions, one lap; quick: 20); `mpc_decide_ms_max` the slowest of them;
-    `mpc_solve_ms` the median OSQP solve; `mpc_decide_ms_continuation` the median with the Gauss-Newton
-    continuation IK; `mpc_tracking_mae_mm` the first run's mean tip error (information, not a benchmark of the
-    controller's quality: the plant is the controller's own model); `mpc_model_is_calibrated` whether the model is
-    the calibrated artifact (1) or the nominal one built here (0).
+    """`mpc_decide_ms`: median wall time per decision of the MPC as the evaluation in time runs it (the Gauss-Newton
+    continuation IK of each new preview target, `LevelInverse(..., continuation=True)`) past the first (which sets
+    OSQP up) [ms], on one torch thread, tracking the moving circle with 200 g at the arm's control period, horizon
+    1 s, on the dynamic reduced model as the plant (100 decisions, one lap; quick: 20); `mpc_decide_ms_max` the
+    slowest of them; `mpc_solve_ms` their median OSQP solve; `mpc_decide_ms_full_ik` the median with the full
+    bounded IK of every new target instead (`LevelInverse(...)`, a one-off solve's default); `mpc_tracking_mae_mm`
+    the evaluation's run's mean tip error (information, not a benchmark of the controller's quality: the plant is
+    the controller's own model); `mpc_model_is_calibrated` whether the model is the calibrated artifact (1) or the
+    nominal one built here (0).
     """
     spec = default_arm()
     decisions = QUICK_DECISIONS if quick else DECISIONS
@@ -154,19 +157,18 @@ def bench_mpc(quick: bool) -> dict[str, float]:
         full = LevelInverse(model.static)
         start = full.solve(targets[:1], PAYLOAD)[0]
         linear = identify_linear_arm(model, start, PAYLOAD)
-        runs = [
+        evaluated, full_ik = (
             run_loop(model, linear, inverse, targets, priors, start, decisions)
-            for inverse in (full, LevelInverse(model.static, continuation=True))
-        ]
+            for inverse in (LevelInverse(model.static, continuation=True), full)
+        )
     finally:  # the caller's thread count, also when a run fails
         torch.set_num_threads(threads)
-    first, continuation = runs
     return {
-        "mpc_decide_ms": float(np.median(first.decide_ms[1:])),
-        "mpc_decide_ms_max": float(np.max(first.decide_ms[1:])),
-        "mpc_solve_ms": float(np.median(first.solve_ms[1:])),
-        "mpc_decide_ms_continuation": float(np.median(continuation.decide_ms[1:])),
-        "mpc_tracking_mae_mm": first.tracking_mae_mm,
+        "mpc_decide_ms": float(np.median(evaluated.decide_ms[1:])),
+        "mpc_decide_ms_max": float(np.max(evaluated.decide_ms[1:])),
+        "mpc_solve_ms": float(np.median(evaluated.solve_ms[1:])),
+        "mpc_decide_ms_full_ik": float(np.median(full_ik.decide_ms[1:])),
+        "mpc_tracking_mae_mm": evaluated.tracking_mae_mm,
         "mpc_model_is_calibrated": float(calibrated),
     }
 

@@ -13,7 +13,7 @@ import validation.bench.mpc as bench
 from softarm_fem.spec import default_arm
 from validation.trajectories import CircleSpec
 
-TIMINGS = ("mpc_decide_ms", "mpc_decide_ms_max", "mpc_solve_ms", "mpc_decide_ms_continuation")
+TIMINGS = ("mpc_decide_ms", "mpc_decide_ms_max", "mpc_solve_ms", "mpc_decide_ms_full_ik")
 
 
 @pytest.fixture
