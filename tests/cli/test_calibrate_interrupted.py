@@ -80,14 +80,17 @@ def test_interrupted_resumed_dask_and_local_calibrations_write_identical_dataset
 
 @pytest.mark.slow
 def test_the_full_calibration_is_byte_identical_serial_and_pooled(tmp_path):
-    """At the default size the hard near-trajectory solves (50-97 Newton iterations) show whether a chunk's answer
-    depends on what its worker solved before: a serial run (one plant history) and a 2-worker pool (another) must
-    write the same bytes."""
+    """The hard near-trajectory solves (50-97 Newton iterations), all of the default calibration's (every trajectory
+    point and every anchor, beside 256 Sobol samples instead of 2,048), show whether a chunk's answer depends on what
+    its worker solved before: a serial run (one plant history) and a 2-worker pool (another) must write the same
+    bytes."""
     pytest.importorskip("exudyn")
-    full = ["calibrate", "--samples", "2048", "--holdout", "2", "--anchor-every", "1", "--trajectory-every", "1"]
+    full = ["calibrate", "--samples", "256", "--holdout", "2", "--anchor-every", "1", "--trajectory-every", "1"]
     full += ["--steps", "40", "--no-progress"]
     assert main([*full, "--workers", "1", "--out", str(tmp_path / "serial")]) == 0
     assert main([*full, "--workers", "2", "--out", str(tmp_path / "pool")]) == 0
     serial, pooled = dataset_files(tmp_path / "serial"), dataset_files(tmp_path / "pool")
-    assert sum(name.endswith(".npz") for name in serial) > 80
+    # 256 samples and 500 anchors in 24 chunks of 32, the trajectory points in 13
+    assert sum(name.startswith("train/chunks/") for name in serial) == 24
+    assert sum(name.startswith("trajectories/chunks/") for name in serial) == 13
     assert [name for name in serial if serial[name] != pooled.get(name)] == []

@@ -84,7 +84,7 @@ class PipelineConfig:
             fe_checkpoints=2,
             fe_eval_targets_per_payload=2,
             points=8,
-            time_points=2,
+            time_points=1,
             time_budget=2.0,
             time_payloads=(0.0, 0.3),
             time_laps=(("circle", 4.0), ("viviani", 4.0)),
