@@ -134,8 +134,9 @@ def central_tip_jacobian(
 
     On the reduced model (a fixed-point sag solve of many small operations, where one pass over 13 rows costs about
     what one over a single row does) it is ~9x cheaper than the three reverse passes of `tip_jacobian` on one point
-    (a controller's decision), ~3x on 64 and even at ~500; above that `tip_jacobian` is cheaper (13x the rows).
-    The pressures may leave the bounds by `step` (the models are smooth there). The differences are taken in float64
+    (a controller's decision), ~3x on 64 and 1.4x on 256; from ~500 on `tip_jacobian` is cheaper (13x the rows).
+    The pressures may leave the bounds by `step`: the reduced model is smooth across them (at 0 and 200 kPa its
+    central differences agree with autograd as inside the box). The differences are taken in float64
     whatever the dtype of `p` (in float32 the tip's rounding over 2 x 100 Pa costs 3-4 digits: 5e-4 of the largest
     entry), so `tip_fn` must accept float64 pressures (the reduced model computes in their dtype); the answer comes
     back in the dtype of `p`.

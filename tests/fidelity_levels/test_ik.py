@@ -119,7 +119,10 @@ def test_central_differences_match_autograd_to_second_order_on_the_reduced_model
     # the O(h^2) truncation, so halving the step quarters it, and at the step in use it is far below what a
     # Gauss-Newton step or a linearisation notices
     model = ReducedModel(SPEC).double()
-    p = torch.as_tensor(np.random.default_rng(3).uniform(0.0, 120e3, (16, 6)))
+    lower, upper = SPEC.pressure_bounds
+    p = np.random.default_rng(3).uniform(0.0, 120e3, (16, 6))
+    p[:4, :3], p[4:8, 3:] = lower[:3], upper[3:]  # at the bounds too, where the steps leave the box
+    p = torch.as_tensor(p)
     m = torch.linspace(0.0, 0.3, 16, dtype=torch.float64)
     tip, jac = tip_jacobian(model.tip_position_torch, p, m)
     scale = jac.abs().amax((1, 2))
